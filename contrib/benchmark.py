@@ -1,0 +1,115 @@
+#!/usr/bin/env python3
+"""Time every phase of a PFEM step and write doc/benchmarks.md.
+
+Runs the dam break (prm/dam_break.prm) at about 3 000 and 12 000 water
+particles on one thread, with Output/Timing on, and reads timing.csv,
+summary.csv and the peak resident memory (/usr/bin/time -v).
+
+Usage: contrib/benchmark.py [--build build] [--end-time 0.05] [--cases 39,77]
+"""
+import argparse
+import csv
+import os
+import platform
+import re
+import subprocess
+import sys
+import tempfile
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+A = 0.05715  # dam break column width [m]
+
+
+def read_name_value(path):
+    with open(path) as f:
+        return {row["name"]: row["value"] for row in csv.DictReader(f)}
+
+
+def machine():
+    cpu = "unknown CPU"
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
+
+
+def run_case(binary, n_across, end_time, workdir):
+    h = A / n_across
+    outdir = os.path.join(workdir, f"dam_break_{n_across}")
+    prm = os.path.join(workdir, f"dam_break_{n_across}.prm")
+    with open(prm, "w") as f:
+        f.write(f"include {os.path.join(ROOT, 'prm', 'dam_break.prm')}\n"
+                f"subsection Remeshing\n  set Particle spacing = {h!r}\nend\n"
+                f"subsection Time stepping\n  set End time = {end_time}\nend\n"
+                f"subsection Output\n  set Directory = {outdir}\n"
+                f"  set VTU interval = 0\n  set Print interval = 0\n"
+                f"  set Timing = true\nend\n")
+    env = dict(os.environ, DEAL_II_NUM_THREADS="1", OMP_NUM_THREADS="1")
+    cmd = ["/usr/bin/time", "-v", binary, prm]
+    result = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    if result.returncode != 0:
+        sys.exit(f"benchmark run failed:\n{result.stdout}\n{result.stderr}")
+    rss_kb = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)",
+                           result.stderr).group(1))
+    summary = read_name_value(os.path.join(outdir, "summary.csv"))
+    timing = read_name_value(os.path.join(outdir, "timing.csv"))
+    return h, summary, timing, rss_kb
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--build", default=os.path.join(ROOT, "build"))
+    parser.add_argument("--end-time", type=float, default=0.05)
+    parser.add_argument("--cases", default="39,77",
+                        help="particles across the column width a (39: ~3 000, 77: ~12 000)")
+    parser.add_argument("--output", default=os.path.join(ROOT, "doc", "benchmarks.md"))
+    args = parser.parse_args()
+
+    binary = os.path.join(args.build, "step-pfem")
+    cases = [int(n) for n in args.cases.split(",")]
+    rows = []
+    phases = None
+    with tempfile.TemporaryDirectory() as workdir:
+        for n in cases:
+            h, summary, timing, rss_kb = run_case(binary, n, args.end_time, workdir)
+            steps = int(summary["steps"])
+            if phases is None:
+                phases = sorted(k for k in timing if k != "total")
+            per_step = {k: 1e3 * float(v) / steps for k, v in timing.items()}
+            rows.append((n, h, summary, steps, per_step, rss_kb))
+            print(f"a/h = {n}: {summary['material_particles_final']} particles, "
+                  f"{steps} steps, {per_step['total']:.1f} ms/step", flush=True)
+
+    lines = ["# Benchmarks", "",
+             "Dam break (prm/dam_break.prm), one thread (`DEAL_II_NUM_THREADS=1`), "
+             f"simulated to t = {args.end_time} s.",
+             f"Machine: {machine()}.", "",
+             "Command: `contrib/benchmark.py" +
+             (f" --end-time {args.end_time}" if args.end_time != 0.05 else "") + "`", "",
+             "Milliseconds per time step (mean over the run), by phase:", ""]
+    header = ["a/h", "h [mm]", "particles", "cells", "steps", "Picard its"] + \
+             phases + ["total", "peak RSS [MB]"]
+    lines.append("| " + " | ".join(header) + " |")
+    lines.append("|" + "---|" * len(header))
+    for n, h, summary, steps, per_step, rss_kb in rows:
+        cells = summary["cells_final"]
+        values = [str(n), f"{1e3 * h:.3f}", summary["particles_final"], cells, str(steps),
+                  summary["nonlinear_iterations"]]
+        values += [f"{per_step.get(p, 0.):.2f}" for p in phases]
+        values += [f"{per_step['total']:.2f}", f"{rss_kb / 1024:.0f}"]
+        lines.append("| " + " | ".join(values) + " |")
+    lines += ["", "Particles counts material and wall particles at the end of the run. "
+              "The total includes everything the program does (set-up, CSV output).", ""]
+    with open(args.output, "w") as f:
+        f.write("\n".join(lines))
+    print(f"wrote {args.output}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,207 @@
+#ifndef pfem_flow_solver_h
+#define pfem_flow_solver_h
+
+#include <deal.II/base/function.h>
+#include <deal.II/base/quadrature_lib.h>
+
+#include <deal.II/dofs/dof_handler.h>
+
+#include <deal.II/fe/fe_system.h>
+#include <deal.II/fe/fe_values.h>
+#include <deal.II/fe/mapping_fe.h>
+
+#include <deal.II/grid/tria.h>
+
+#include <deal.II/lac/affine_constraints.h>
+#include <deal.II/lac/full_matrix.h>
+#include <deal.II/lac/trilinos_sparse_matrix.h>
+#include <deal.II/lac/trilinos_vector.h>
+#include <deal.II/lac/vector.h>
+
+#include <pfem/parameters.h>
+#include <pfem/rheology.h>
+
+#include <functional>
+#include <memory>
+
+namespace PFEM
+{
+  /**
+   * The data of one implicit step t_n -> t_n + dt of
+   *
+   *   rho (v - v_n)/dt - div(2 mu d'(v)) + grad p = f,
+   *   (1/kappa) (p - p_n)/dt + div v = 0,
+   *
+   * on the current (fixed) mesh. dt = 0 means a steady Stokes problem (no
+   * inertia and no compressibility terms).
+   */
+  template <int dim>
+  struct FlowProblem
+  {
+    double density      = 1.;
+    double bulk_modulus = std::numeric_limits<double>::infinity();
+    double time_step    = 0.;
+
+    /// Body force per unit volume, dim components (e.g. rho g).
+    const Function<dim> *body_force = nullptr;
+
+    /// Builds the velocity Dirichlet constraints (called after DoF set-up).
+    std::function<void(const DoFHandler<dim> &, AffineConstraints<double> &)>
+      make_constraints;
+  };
+
+  struct FlowSolveReport
+  {
+    bool         converged            = false;
+    unsigned int nonlinear_iterations = 0;
+    unsigned int linear_iterations    = 0; ///< summed; 0 for direct solves
+    double       relative_change      = 0.; ///< of the last Picard update
+    std::string  failure;                  ///< why it did not converge
+  };
+
+  /**
+   * Velocity-pressure solver on a simplex mesh. Discretisation: stabilised
+   * P1-P1 (PSPG) or Taylor-Hood P2-P1, chosen in the parameters. Picard
+   * iteration on the viscosity of the rheology. Trilinos matrix and vectors.
+   *
+   * Usage per step: setup(tria, problem) builds DoFs, constraints and the
+   * sparsity pattern; set_previous_state() gives v_n, p_n (and the initial
+   * Picard guess); solve() runs the nonlinear iteration.
+   */
+  template <int dim>
+  class FlowSolver
+  {
+  public:
+    FlowSolver(const Parameters::FlowSolver &parameters,
+               const Rheology               &rheology);
+
+    void
+    setup(const Triangulation<dim> &triangulation,
+          const FlowProblem<dim>   &problem);
+
+    /**
+     * Set v_n and p_n from values at the mesh vertices (indexed as the
+     * triangulation's vertices). Taylor-Hood edge values are the mean of the
+     * two end vertices. Also the initial guess of the Picard iteration.
+     */
+    void
+    set_previous_state(const std::vector<Tensor<1, dim>> &vertex_velocity,
+                       const std::vector<double>         &vertex_pressure);
+
+    FlowSolveReport
+    solve();
+
+    /// Velocity and pressure of the solution at every vertex.
+    void
+    extract_vertex_values(std::vector<Tensor<1, dim>> &vertex_velocity,
+                          std::vector<double>         &vertex_pressure) const;
+
+    /// Per active cell: mean effective strain rate and viscosity of the
+    /// last iterate (for output and for the particle state).
+    void
+    cell_strain_rate_and_viscosity(Vector<float> &strain_rate,
+                                   Vector<float> &viscosity) const;
+
+    const DoFHandler<dim> &
+    get_dof_handler() const
+    {
+      return dof_handler;
+    }
+
+    const Mapping<dim> &
+    get_mapping() const
+    {
+      return mapping;
+    }
+
+    /// The solution as a serial deal.II vector (for output and errors).
+    Vector<double>
+    solution_vector() const;
+
+    unsigned int
+    n_dofs() const
+    {
+      return dof_handler.n_dofs();
+    }
+
+  private:
+    void
+    assemble_system();
+
+    unsigned int
+    solve_linear_system();
+
+    /// Viscosity (and, if wanted, effective strain rate) at the quadrature
+    /// points of the cell cell_values is on, from its local solution values.
+    void
+    evaluate_rheology(const FEValues<dim>  &cell_values,
+                      const Vector<double> &local_solution,
+                      std::vector<double>  &viscosity,
+                      std::vector<double>  *strain_rate) const;
+
+    /// PSPG parameter tau_K of a cell (0 for Taylor-Hood).
+    double
+    stabilisation_parameter(
+      const typename DoFHandler<dim>::active_cell_iterator &cell,
+      const double                                          mean_viscosity) const;
+
+    /// The cell matrix and right-hand side of the cell fe_values is on.
+    void
+    assemble_cell_system(
+      const typename DoFHandler<dim>::active_cell_iterator &cell);
+
+    /// ||v_new - v_old|| / ||v_new|| over the velocity DoFs.
+    double
+    relative_velocity_change(const Vector<double> &old_values,
+                             const Vector<double> &new_values) const;
+
+    const Parameters::FlowSolver &parameters;
+    const Rheology               &rheology;
+    FlowProblem<dim>              problem;
+
+    const FESystem<dim>    fe;
+    const MappingFE<dim>   mapping;
+    const QGaussSimplex<dim> quadrature;
+
+    DoFHandler<dim>           dof_handler;
+    AffineConstraints<double> constraints;
+
+    TrilinosWrappers::SparseMatrix system_matrix;
+    TrilinosWrappers::MPI::Vector  system_rhs;
+    TrilinosWrappers::MPI::Vector  solution;          ///< current iterate
+    TrilinosWrappers::MPI::Vector  previous_solution; ///< v_n, p_n
+
+    /// rho/dt and 1/(kappa dt) of the step; both 0 for steady Stokes.
+    double inertia_coefficient         = 0.;
+    double compressibility_coefficient = 0.;
+
+    /// Serial copies of solution and previous_solution, read by the cell
+    /// loops (fast element access).
+    Vector<double> current_values;
+    Vector<double> previous_values;
+
+    std::vector<bool> is_velocity_dof;
+
+    /// Created once per setup; the update flags depend on the problem.
+    std::unique_ptr<FEValues<dim>> fe_values;
+
+    /// Scratch of the cell loops, sized once per setup.
+    struct CellScratch
+    {
+      std::vector<types::global_dof_index> dof_indices;
+      std::vector<unsigned int>            dof_component;
+      std::vector<double>                  viscosity;
+      std::vector<double>                  phi;
+      std::vector<Tensor<1, dim>>          grad_phi;
+      std::vector<Tensor<1, dim>>          explicit_force;
+      std::vector<double>                  previous_pressure;
+      std::vector<Vector<double>>          body_force_values;
+      Vector<double>                       local_solution;
+      Vector<double>                       local_previous_solution;
+      FullMatrix<double>                   matrix;
+      Vector<double>                       rhs;
+    } scratch;
+  };
+} // namespace PFEM
+
+#endif

@@ -1,0 +1,133 @@
+#ifndef pfem_parameters_h
+#define pfem_parameters_h
+
+#include <deal.II/base/parameter_handler.h>
+
+#include <stdexcept>
+#include <string>
+
+namespace PFEM
+{
+  using namespace dealii;
+
+  /**
+   * Thrown for bad user input: a malformed or inconsistent parameter file, a
+   * value outside its allowed range, a missing file. The message is one line
+   * that names the parameter (and the file) and what is allowed.
+   */
+  class InputError : public std::runtime_error
+  {
+  public:
+    using std::runtime_error::runtime_error;
+  };
+
+  /**
+   * Thrown when the numerics fail (non-convergence, NaN, inverted elements)
+   * and the parameters say that the run must stop.
+   */
+  class NumericalFailure : public std::runtime_error
+  {
+  public:
+    using std::runtime_error::runtime_error;
+  };
+
+  enum class Discretisation
+  {
+    p1p1_pspg,  ///< equal-order P1-P1 with PSPG pressure stabilisation
+    taylor_hood ///< P2-P1, inf-sup stable
+  };
+
+  enum class LinearSolverKind
+  {
+    direct,   ///< Trilinos Amesos (KLU by default)
+    iterative ///< GMRES with an ILU preconditioner (Trilinos Ifpack)
+  };
+
+  enum class FailurePolicy
+  {
+    cut_step, ///< halve the step and retry, down to the minimum step
+    stop      ///< stop the run cleanly with a message
+  };
+
+  /**
+   * All parameters of a run, parsed once from a ParameterHandler file. The
+   * classes of the program hold it (or one of its parts) by const reference.
+   * Every physical constant lives here; nothing physical is hard-coded.
+   */
+  struct Parameters
+  {
+    struct Scene
+    {
+      std::string type;         ///< which scene builds the initial particles
+      double      block_width;  ///< material block width [m]
+      double      block_height; ///< material block height [m]
+      double      tank_width;   ///< distance between the side walls [m]
+      double      tank_height;  ///< height of the side walls [m]
+      unsigned int wall_layers; ///< rows of fixed particles per wall
+    } scene;
+
+    struct Material
+    {
+      double      density;       ///< rho [kg/m^3]
+      double      bulk_modulus;  ///< kappa [Pa]
+      double      gravity;       ///< magnitude of g, pointing in -y [m/s^2]
+      std::string rheology;      ///< name of the constitutive law
+      double      newtonian_viscosity; ///< mu of the Newtonian law [Pa s]
+    } material;
+
+    struct Remeshing
+    {
+      double particle_spacing;  ///< h [m]
+      double alpha;             ///< alpha-shape parameter (R_max = alpha h)
+      double removal_distance;  ///< remove a particle closer than this * h
+      double insertion_radius;  ///< insert where circumradius > this * h
+      bool   drop_dry_wall_triangles; ///< see compute_alpha_shape()
+    } remeshing;
+
+    struct TimeStepping
+    {
+      double        end_time;
+      double        max_time_step;
+      double        min_time_step;
+      double        courant_number;
+      FailurePolicy on_failure;
+    } time;
+
+    struct FlowSolver
+    {
+      Discretisation   discretisation;
+      double           pspg_viscous_constant;
+      double           pspg_inertia_constant;
+      double           nonlinear_tolerance;
+      unsigned int     max_nonlinear_iterations;
+      LinearSolverKind linear_solver;
+      std::string      direct_solver_package;
+      double           linear_tolerance;
+      unsigned int     max_linear_iterations;
+      unsigned int     ilu_fill;
+    } solver;
+
+    struct Output
+    {
+      std::string  directory;
+      unsigned int vtu_interval; ///< 0: no ParaView output
+      unsigned int print_interval;
+      bool         timing;       ///< write timing.csv with wall times per phase
+    } output;
+
+    /// Declare every entry with its default, pattern and documentation.
+    static void declare(ParameterHandler &prm);
+
+    /// Read the entries and check their consistency. Throws InputError.
+    void parse(ParameterHandler &prm);
+  };
+
+  /**
+   * Read a parameter file (plus `Section/Entry=value` overrides) into a
+   * Parameters object. Throws InputError with a one-line message on any
+   * problem: missing file, syntax error, unknown entry, value out of range.
+   */
+  Parameters read_parameters(const std::string &filename);
+} // namespace PFEM
+
+#endif

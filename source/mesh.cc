@@ -1,0 +1,60 @@
+#include <deal.II/grid/grid_tools.h>
+
+#include <pfem/mesh.h>
+
+namespace PFEM
+{
+  void
+  build_mesh(const ParticleCloud<2> &particles,
+             const AlphaShape       &alpha_shape,
+             ParticleMesh           &mesh)
+  {
+    // Number the vertices: the particles in the mesh, in particle order.
+    mesh.vertex_of_particle.assign(particles.size(), numbers::invalid_unsigned_int);
+    mesh.particle_of_vertex.clear();
+    std::vector<Point<2>> vertices;
+    for (unsigned int i = 0; i < particles.size(); ++i)
+      if (alpha_shape.in_mesh[i])
+        {
+          mesh.vertex_of_particle[i] = vertices.size();
+          mesh.particle_of_vertex.push_back(i);
+          vertices.push_back(particles.position[i]);
+        }
+
+    // The alpha shape delivers counter-clockwise triangles, which is the
+    // positive orientation of deal.II's reference triangle.
+    std::vector<CellData<2>> cells(alpha_shape.triangles.size(), CellData<2>(3));
+    for (unsigned int c = 0; c < cells.size(); ++c)
+      for (unsigned int v = 0; v < 3; ++v)
+        cells[c].vertices[v] = mesh.vertex_of_particle[alpha_shape.triangles[c][v]];
+
+    mesh.triangulation.clear();
+    mesh.triangulation.create_triangulation(vertices, cells, SubCellData());
+
+    mesh.area = 0.;
+    for (const auto &cell : mesh.triangulation.active_cell_iterators())
+      {
+        mesh.area += cell->measure();
+        for (const auto f : cell->face_indices())
+          if (cell->face(f)->at_boundary())
+            {
+              const bool both_wall =
+                particles.is_wall(mesh.particle_of_vertex[cell->face(f)->vertex_index(0)]) &&
+                particles.is_wall(mesh.particle_of_vertex[cell->face(f)->vertex_index(1)]);
+              cell->face(f)->set_boundary_id(both_wall ? BoundaryId::wall :
+                                                         BoundaryId::free_surface);
+            }
+      }
+  }
+
+
+  double
+  total_area(const std::vector<std::array<unsigned int, 3>> &triangles,
+             const std::vector<Point<2>>                     &positions)
+  {
+    double area = 0.;
+    for (const auto &t : triangles)
+      area += signed_area(positions[t[0]], positions[t[1]], positions[t[2]]);
+    return area;
+  }
+} // namespace PFEM

@@ -1,0 +1,380 @@
+#include <deal.II/base/exceptions.h>
+
+#include <pfem/parameters.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+namespace PFEM
+{
+  namespace
+  {
+    /// Throw an InputError unless `value` satisfies `condition`.
+    void
+    require(const bool         condition,
+            const std::string &entry,
+            const double       value,
+            const std::string &allowed)
+    {
+      if (!condition)
+        {
+          std::ostringstream message;
+          message << entry << " = " << value << " is not allowed: " << allowed;
+          throw InputError(message.str());
+        }
+    }
+
+    /// deal.II's exception text folded into one line.
+    std::string
+    one_line(const ExceptionBase &exception)
+    {
+      std::ostringstream info;
+      exception.print_info(info);
+      std::string text = info.str();
+      for (char &c : text)
+        if (c == '\n' || c == '\t')
+          c = ' ';
+      std::string folded;
+      for (const char c : text)
+        if (!(c == ' ' && (folded.empty() || folded.back() == ' ')))
+          folded += c;
+      while (!folded.empty() && folded.back() == ' ')
+        folded.pop_back();
+      return folded;
+    }
+  } // namespace
+
+
+  void
+  Parameters::declare(ParameterHandler &prm)
+  {
+    prm.enter_subsection("Scene");
+    {
+      prm.declare_entry("Type",
+                        "tank",
+                        Patterns::Selection("tank"),
+                        "The scene that creates the initial particles. "
+                        "'tank': a rectangular block of material against the "
+                        "left wall of an open tank (dam break, still water).");
+      prm.declare_entry("Block width",
+                        "0.05715",
+                        Patterns::Double(0.),
+                        "Width of the material block [m], from the left wall.");
+      prm.declare_entry("Block height",
+                        "0.1143",
+                        Patterns::Double(0.),
+                        "Height of the material block [m], from the bottom.");
+      prm.declare_entry("Tank width",
+                        "0.2286",
+                        Patterns::Double(0.),
+                        "Distance between the left and right walls [m].");
+      prm.declare_entry("Tank height",
+                        "0.2286",
+                        Patterns::Double(0.),
+                        "Height of the side walls [m].");
+      prm.declare_entry("Wall layers",
+                        "2",
+                        Patterns::Integer(1, 10),
+                        "Rows of fixed wall particles on each wall.");
+    }
+    prm.leave_subsection();
+
+    prm.enter_subsection("Material");
+    {
+      prm.declare_entry("Density",
+                        "1000",
+                        Patterns::Double(0.),
+                        "Density rho [kg/m^3].");
+      prm.declare_entry("Bulk modulus",
+                        "2.2e9",
+                        Patterns::Double(0.),
+                        "Bulk modulus kappa of the quasi-incompressible mass "
+                        "balance [Pa].");
+      prm.declare_entry("Gravity",
+                        "9.81",
+                        Patterns::Double(0.),
+                        "Magnitude of the gravitational acceleration, "
+                        "pointing in -y [m/s^2].");
+      prm.declare_entry("Rheology",
+                        "newtonian",
+                        Patterns::Selection("newtonian"),
+                        "Constitutive law; its constants are in the "
+                        "subsection of the same name.");
+      prm.enter_subsection("Newtonian");
+      prm.declare_entry("Viscosity",
+                        "1e-3",
+                        Patterns::Double(0.),
+                        "Dynamic viscosity mu [Pa s].");
+      prm.leave_subsection();
+    }
+    prm.leave_subsection();
+
+    prm.enter_subsection("Remeshing");
+    {
+      prm.declare_entry("Particle spacing",
+                        "2.38125e-3",
+                        Patterns::Double(0.),
+                        "Characteristic particle spacing h [m]: the initial "
+                        "grid spacing and the length scale of the alpha shape.");
+      prm.declare_entry("Alpha",
+                        "1.2",
+                        Patterns::Double(0.),
+                        "Alpha-shape parameter: a Delaunay triangle is kept "
+                        "if its circumradius is at most Alpha * h.");
+      prm.declare_entry("Removal distance",
+                        "0.4",
+                        Patterns::Double(0., 1.),
+                        "A material particle closer than this * h to another "
+                        "one is removed (merged into it).");
+      prm.declare_entry("Insertion radius",
+                        "1.0",
+                        Patterns::Double(0.),
+                        "A particle is inserted at the centroid of a kept "
+                        "triangle whose circumradius exceeds this * h. Must be "
+                        "smaller than Alpha.");
+      prm.declare_entry("Drop dry wall triangles",
+                        "true",
+                        Patterns::Bool(),
+                        "Discard a triangle with two wall particles whose "
+                        "material-wall edge is on the boundary: it spans the "
+                        "dry wall above or ahead of a contact line and would "
+                        "otherwise pull the free surface up the wall.");
+    }
+    prm.leave_subsection();
+
+    prm.enter_subsection("Time stepping");
+    {
+      prm.declare_entry("End time",
+                        "0.15",
+                        Patterns::Double(0.),
+                        "Simulated time at which the run ends [s].");
+      prm.declare_entry("Maximum time step",
+                        "1e-3",
+                        Patterns::Double(0.),
+                        "Upper bound dt_max of the adaptive time step [s].");
+      prm.declare_entry("Minimum time step",
+                        "1e-7",
+                        Patterns::Double(0.),
+                        "A step cut below this size stops the run [s].");
+      prm.declare_entry("Courant number",
+                        "0.4",
+                        Patterns::Double(0.),
+                        "C in dt = min(dt_max, C h / |v|_max).");
+      prm.declare_entry("On failure",
+                        "cut step",
+                        Patterns::Selection("cut step|stop"),
+                        "What to do when the nonlinear solve fails or an "
+                        "element would invert: halve the step and retry, or "
+                        "stop the run with a message.");
+    }
+    prm.leave_subsection();
+
+    prm.enter_subsection("Flow solver");
+    {
+      prm.declare_entry("Discretisation",
+                        "P1-P1 PSPG",
+                        Patterns::Selection("P1-P1 PSPG|Taylor-Hood"),
+                        "Velocity-pressure elements: equal-order linear with "
+                        "PSPG stabilisation, or P2-P1 Taylor-Hood.");
+      prm.declare_entry("PSPG viscous constant",
+                        "4",
+                        Patterns::Double(0.),
+                        "c_mu in tau = 1/(c_mu mu/h^2 + c_rho rho/dt).");
+      prm.declare_entry("PSPG inertia constant",
+                        "2",
+                        Patterns::Double(0.),
+                        "c_rho in tau = 1/(c_mu mu/h^2 + c_rho rho/dt).");
+      prm.declare_entry("Nonlinear tolerance",
+                        "1e-4",
+                        Patterns::Double(0.),
+                        "Relative change of the solution at which the Picard "
+                        "iteration on the viscosity stops.");
+      prm.declare_entry("Maximum nonlinear iterations",
+                        "50",
+                        Patterns::Integer(1),
+                        "Picard iterations before the solve counts as failed.");
+      prm.declare_entry("Linear solver",
+                        "direct",
+                        Patterns::Selection("direct|iterative"),
+                        "direct: sparse LU (Trilinos Amesos); iterative: "
+                        "GMRES with an ILU preconditioner.");
+      prm.declare_entry("Direct solver package",
+                        "Amesos_Klu",
+                        Patterns::Selection("Amesos_Klu|Amesos_Umfpack"),
+                        "Amesos package used by the direct solver.");
+      prm.declare_entry("Linear tolerance",
+                        "1e-10",
+                        Patterns::Double(0.),
+                        "Relative residual of the iterative linear solver.");
+      prm.declare_entry("Maximum linear iterations",
+                        "1000",
+                        Patterns::Integer(1),
+                        "Iterations of the iterative linear solver.");
+      prm.declare_entry("ILU fill",
+                        "1",
+                        Patterns::Integer(0, 10),
+                        "Fill level of the ILU preconditioner.");
+    }
+    prm.leave_subsection();
+
+    prm.enter_subsection("Output");
+    {
+      prm.declare_entry("Directory",
+                        "output",
+                        Patterns::DirectoryName(),
+                        "Where time_series.csv, summary.csv and the ParaView "
+                        "files are written (created if missing).");
+      prm.declare_entry("VTU interval",
+                        "10",
+                        Patterns::Integer(0),
+                        "Write ParaView output every this many steps (0: "
+                        "never; the final state is always written if > 0).");
+      prm.declare_entry("Print interval",
+                        "10",
+                        Patterns::Integer(0),
+                        "Print a progress line every this many steps "
+                        "(0: only the final summary).");
+      prm.declare_entry("Timing",
+                        "false",
+                        Patterns::Bool(),
+                        "Measure the wall time of each phase and write "
+                        "timing.csv (for benchmarks; keep off in tests).");
+    }
+    prm.leave_subsection();
+  }
+
+
+  void
+  Parameters::parse(ParameterHandler &prm)
+  {
+    prm.enter_subsection("Scene");
+    scene.type         = prm.get("Type");
+    scene.block_width  = prm.get_double("Block width");
+    scene.block_height = prm.get_double("Block height");
+    scene.tank_width   = prm.get_double("Tank width");
+    scene.tank_height  = prm.get_double("Tank height");
+    scene.wall_layers  = prm.get_integer("Wall layers");
+    prm.leave_subsection();
+
+    prm.enter_subsection("Material");
+    material.density      = prm.get_double("Density");
+    material.bulk_modulus = prm.get_double("Bulk modulus");
+    material.gravity      = prm.get_double("Gravity");
+    material.rheology     = prm.get("Rheology");
+    prm.enter_subsection("Newtonian");
+    material.newtonian_viscosity = prm.get_double("Viscosity");
+    prm.leave_subsection();
+    prm.leave_subsection();
+
+    prm.enter_subsection("Remeshing");
+    remeshing.particle_spacing = prm.get_double("Particle spacing");
+    remeshing.alpha            = prm.get_double("Alpha");
+    remeshing.removal_distance = prm.get_double("Removal distance");
+    remeshing.insertion_radius = prm.get_double("Insertion radius");
+    remeshing.drop_dry_wall_triangles = prm.get_bool("Drop dry wall triangles");
+    prm.leave_subsection();
+
+    prm.enter_subsection("Time stepping");
+    time.end_time       = prm.get_double("End time");
+    time.max_time_step  = prm.get_double("Maximum time step");
+    time.min_time_step  = prm.get_double("Minimum time step");
+    time.courant_number = prm.get_double("Courant number");
+    time.on_failure     = (prm.get("On failure") == "stop") ?
+                            FailurePolicy::stop :
+                            FailurePolicy::cut_step;
+    prm.leave_subsection();
+
+    prm.enter_subsection("Flow solver");
+    solver.discretisation = (prm.get("Discretisation") == "Taylor-Hood") ?
+                              Discretisation::taylor_hood :
+                              Discretisation::p1p1_pspg;
+    solver.pspg_viscous_constant    = prm.get_double("PSPG viscous constant");
+    solver.pspg_inertia_constant    = prm.get_double("PSPG inertia constant");
+    solver.nonlinear_tolerance      = prm.get_double("Nonlinear tolerance");
+    solver.max_nonlinear_iterations = prm.get_integer("Maximum nonlinear iterations");
+    solver.linear_solver = (prm.get("Linear solver") == "iterative") ?
+                             LinearSolverKind::iterative :
+                             LinearSolverKind::direct;
+    solver.direct_solver_package = prm.get("Direct solver package");
+    solver.linear_tolerance      = prm.get_double("Linear tolerance");
+    solver.max_linear_iterations = prm.get_integer("Maximum linear iterations");
+    solver.ilu_fill              = prm.get_integer("ILU fill");
+    prm.leave_subsection();
+
+    prm.enter_subsection("Output");
+    output.directory      = prm.get("Directory");
+    output.vtu_interval   = prm.get_integer("VTU interval");
+    output.print_interval = prm.get_integer("Print interval");
+    output.timing         = prm.get_bool("Timing");
+    prm.leave_subsection();
+
+    // Checks that a pattern cannot express: strict positivity and the
+    // consistency of entries with each other.
+    const double h = remeshing.particle_spacing;
+    require(h > 0, "Remeshing/Particle spacing", h, "must be > 0 [m]");
+    require(remeshing.alpha > 0, "Remeshing/Alpha", remeshing.alpha, "must be > 0");
+    require(remeshing.insertion_radius < remeshing.alpha,
+            "Remeshing/Insertion radius",
+            remeshing.insertion_radius,
+            "must be smaller than Remeshing/Alpha");
+    require(material.density > 0, "Material/Density", material.density, "must be > 0 [kg/m^3]");
+    require(material.bulk_modulus > 0, "Material/Bulk modulus", material.bulk_modulus, "must be > 0 [Pa]");
+    require(material.newtonian_viscosity > 0 || material.rheology != "newtonian",
+            "Material/Newtonian/Viscosity",
+            material.newtonian_viscosity,
+            "must be > 0 [Pa s]");
+    require(time.end_time > 0, "Time stepping/End time", time.end_time, "must be > 0 [s]");
+    require(time.max_time_step > 0, "Time stepping/Maximum time step", time.max_time_step, "must be > 0 [s]");
+    require(time.min_time_step > 0 && time.min_time_step <= time.max_time_step,
+            "Time stepping/Minimum time step",
+            time.min_time_step,
+            "must be > 0 and <= Maximum time step");
+    require(time.courant_number > 0, "Time stepping/Courant number", time.courant_number, "must be > 0");
+    require(solver.nonlinear_tolerance > 0, "Flow solver/Nonlinear tolerance", solver.nonlinear_tolerance, "must be > 0");
+    require(solver.linear_tolerance > 0, "Flow solver/Linear tolerance", solver.linear_tolerance, "must be > 0");
+    require(solver.pspg_viscous_constant > 0, "Flow solver/PSPG viscous constant", solver.pspg_viscous_constant, "must be > 0");
+
+    require(scene.block_width >= h, "Scene/Block width", scene.block_width, "must be at least one particle spacing");
+    require(scene.block_height >= h, "Scene/Block height", scene.block_height, "must be at least one particle spacing");
+    require(scene.tank_width >= scene.block_width,
+            "Scene/Tank width",
+            scene.tank_width,
+            "must be >= Scene/Block width (the block must fit in the tank)");
+    require(scene.tank_height > 0, "Scene/Tank height", scene.tank_height, "must be > 0 [m]");
+  }
+
+
+  Parameters
+  read_parameters(const std::string &filename)
+  {
+    if (!std::filesystem::is_regular_file(filename))
+      throw InputError("cannot open parameter file '" + filename +
+                       "': no such file (or not a regular file)");
+    if (!std::ifstream(filename))
+      throw InputError("cannot read parameter file '" + filename + "'");
+
+    ParameterHandler prm;
+    Parameters::declare(prm);
+    try
+      {
+        prm.parse_input(filename, "", /*skip_undefined=*/false, /*assert_mandatory=*/false);
+      }
+    catch (const ExceptionBase &e)
+      {
+        throw InputError(filename + ": " + one_line(e));
+      }
+
+    Parameters parameters;
+    try
+      {
+        parameters.parse(prm);
+      }
+    catch (const InputError &e)
+      {
+        throw InputError(filename + ": " + e.what());
+      }
+    return parameters;
+  }
+} // namespace PFEM

@@ -1,0 +1,673 @@
+// ---------------------------------------------------------------------------
+// step-pfem: the particle finite element method, one time step at a time.
+//
+// The material is a cloud of particles. Every step we
+//   1. triangulate the particles and keep the alpha shape,
+//   2. rebuild a deal.II simplex mesh from the kept triangles,
+//   3. solve the implicit velocity-pressure problem on that mesh,
+//   4. move the particles with the new velocity,
+//   5. remove particles that crowd and insert particles where the mesh grew,
+// and then remesh for the next step. The physics and method are described in
+// doc/intro.md; the parameters in doc/parameters.md.
+// ---------------------------------------------------------------------------
+
+// @sect3{Include files}
+//
+// The library provides the pieces; this file tells how they fit together.
+
+#include <deal.II/base/mpi.h>
+#include <deal.II/base/timer.h>
+
+#include <deal.II/numerics/data_out.h>
+
+#include <pfem/csv_writer.h>
+#include <pfem/flow_solver.h>
+#include <pfem/mesh.h>
+#include <pfem/parameters.h>
+#include <pfem/remesher.h>
+#include <pfem/rheology.h>
+#include <pfem/scene.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <iomanip>
+#include <iostream>
+
+namespace PFEM
+{
+  // @sect3{The PFEMProblem class}
+  //
+  // The class holds the particles (the only state that survives a step), the
+  // mesh and flow solver of the current step, and the output files. The
+  // parameters are held by const reference: they are read once in main().
+  class PFEMProblem
+  {
+  public:
+    explicit PFEMProblem(const Parameters &parameters);
+
+    void
+    run();
+
+  private:
+    static constexpr int dim = 2;
+
+    void
+    remesh();
+    FlowSolveReport
+    solve_flow(const double dt);
+    bool
+    would_invert(const double dt) const;
+    double
+    stable_time_step() const;
+    void
+    move_particles(const double dt);
+    void
+    update_particle_distribution();
+
+    double
+    front_position() const;
+    double
+    max_particle_speed() const;
+    double
+    kinetic_energy() const;
+    double
+    hydrostatic_pressure_error() const;
+    unsigned int
+    n_isolated_material() const;
+
+    void
+    open_output_files();
+    void
+    write_vtu();
+    void
+    print_progress(const FlowSolveReport &report) const;
+    void
+    write_final_summary();
+
+    const Parameters               &parameters;
+    const double                    h;
+    const Tensor<1, dim>            gravity;
+    const std::unique_ptr<Rheology> rheology;
+
+    ParticleCloud<dim> particles;
+    AlphaShape         alpha_shape;
+    ParticleMesh       mesh;
+    FlowSolver<dim>    flow_solver;
+
+    // Solution of the last step at the mesh vertices.
+    std::vector<Tensor<1, dim>> vertex_velocity;
+    std::vector<double>         vertex_pressure;
+
+    double       time          = 0.;
+    double       dt            = 0.;
+    unsigned int step          = 0;
+    unsigned int step_cuts     = 0;
+    unsigned int total_picard  = 0;
+    double       initial_area  = 0.;
+    double       area_moved    = 0.; // the old mesh at the new positions
+    unsigned int inserted      = 0;
+    unsigned int removed       = 0;
+
+    CsvWriter                                 time_series;
+    std::vector<std::pair<double, std::string>> vtu_records;
+    TimerOutput                               timer;
+    std::chrono::steady_clock::time_point     start_time;
+  };
+
+
+  // @sect3{Construction and the initial particles}
+  //
+  // Gravity points in -y. The rheology is created by name from the
+  // parameters; the flow solver only sees the Rheology interface.
+  PFEMProblem::PFEMProblem(const Parameters &parameters)
+    : parameters(parameters)
+    , h(parameters.remeshing.particle_spacing)
+    , gravity(Tensor<1, dim>({0., -parameters.material.gravity}))
+    , rheology(create_rheology(parameters.material))
+    , flow_solver(parameters.solver, *rheology)
+    , timer(MPI_COMM_SELF, std::cout, TimerOutput::never, TimerOutput::wall_times)
+  {}
+
+
+  // @sect3{Steps 1 and 2: alpha shape and mesh}
+  //
+  // All particles, material and wall, are triangulated; the alpha shape keeps
+  // the triangles no larger than alpha h that touch the material. The kept
+  // triangles become a deal.II triangulation whose vertices are the
+  // particles. Wall-wall boundary edges get the wall boundary id, the rest of
+  // the boundary is free surface (traction free, the natural condition).
+  void
+  PFEMProblem::remesh()
+  {
+    {
+      TimerOutput::Scope t(timer, "1 Delaunay + alpha shape");
+      std::vector<bool> is_wall(particles.size());
+      for (unsigned int i = 0; i < particles.size(); ++i)
+        is_wall[i] = particles.is_wall(i);
+      alpha_shape = compute_alpha_shape(particles.position,
+                                        is_wall,
+                                        parameters.remeshing.alpha,
+                                        h,
+                                        parameters.remeshing.drop_dry_wall_triangles);
+    }
+    {
+      TimerOutput::Scope t(timer, "2 triangulation rebuild");
+      build_mesh(particles, alpha_shape, mesh);
+    }
+  }
+
+
+  // @sect3{Step 3: the flow problem on the current mesh}
+  //
+  // Wall particles are no-slip Dirichlet nodes: every velocity DoF that sits
+  // on a wall particle (or, for Taylor-Hood, on an edge between two wall
+  // particles) is constrained to the wall's velocity. The previous velocity
+  // and pressure come from the particles; the solution goes back to the
+  // vertices.
+  FlowSolveReport
+  PFEMProblem::solve_flow(const double dt)
+  {
+    const Functions::ConstantFunction<dim> body_force(std::vector<double>{
+      parameters.material.density * gravity[0], parameters.material.density * gravity[1]});
+
+    FlowProblem<dim> problem;
+    problem.density      = parameters.material.density;
+    problem.bulk_modulus = parameters.material.bulk_modulus;
+    problem.time_step    = dt;
+    problem.body_force   = &body_force;
+    problem.make_constraints = [this](const DoFHandler<dim>    &dof_handler,
+                                      AffineConstraints<double> &constraints) {
+      const FiniteElement<dim>            &fe = dof_handler.get_fe();
+      std::vector<types::global_dof_index> dofs(fe.n_dofs_per_cell());
+      for (const auto &cell : dof_handler.active_cell_iterators())
+        {
+          cell->get_dof_indices(dofs);
+          for (unsigned int i = 0; i < dofs.size(); ++i)
+            {
+              const auto [component, index] = fe.system_to_component_index(i);
+              if (component >= dim)
+                continue;
+              // Support point on a vertex, or (P2) in the middle of a line.
+              const bool on_vertex = index < cell->n_vertices();
+              const auto line = cell->line(on_vertex ? 0 : index - cell->n_vertices());
+              const unsigned int p = mesh.particle_of_vertex[
+                on_vertex ? cell->vertex_index(index) : line->vertex_index(0)];
+              const unsigned int q = mesh.particle_of_vertex[
+                on_vertex ? cell->vertex_index(index) : line->vertex_index(1)];
+              if (particles.is_wall(p) && particles.is_wall(q) &&
+                  !constraints.is_constrained(dofs[i]))
+                {
+                  constraints.add_line(dofs[i]);
+                  constraints.set_inhomogeneity(
+                    dofs[i],
+                    0.5 * (particles.velocity[p][component] +
+                           particles.velocity[q][component]));
+                }
+            }
+        }
+    };
+
+    {
+      TimerOutput::Scope t(timer, "3a DoF + sparsity setup");
+      flow_solver.setup(mesh.triangulation, problem);
+
+      const unsigned int n_vertices = mesh.particle_of_vertex.size();
+      vertex_velocity.resize(n_vertices);
+      vertex_pressure.resize(n_vertices);
+      for (unsigned int v = 0; v < n_vertices; ++v)
+        {
+          vertex_velocity[v] = particles.velocity[mesh.particle_of_vertex[v]];
+          vertex_pressure[v] = particles.pressure[mesh.particle_of_vertex[v]];
+        }
+      flow_solver.set_previous_state(vertex_velocity, vertex_pressure);
+    }
+
+    FlowSolveReport report;
+    {
+      TimerOutput::Scope t(timer, "3b assembly + solve");
+      report = flow_solver.solve();
+    }
+    if (report.converged)
+      flow_solver.extract_vertex_values(vertex_velocity, vertex_pressure);
+    return report;
+  }
+
+
+  // An element "inverts" if moving its vertices by dt v turns its orientation.
+  // The step is then too long for the mesh and is cut.
+  bool
+  PFEMProblem::would_invert(const double dt) const
+  {
+    for (const auto &cell : mesh.triangulation.active_cell_iterators())
+      {
+        std::array<Point<dim>, 3> x;
+        for (unsigned int v = 0; v < 3; ++v)
+          x[v] = cell->vertex(v) + dt * vertex_velocity[cell->vertex_index(v)];
+        if (signed_area(x[0], x[1], x[2]) * cell->measure() <= 0.)
+          return true;
+      }
+    return false;
+  }
+
+
+  // dt = min(dt_max, C h / |v|_max): no particle moves more than a fraction C
+  // of the spacing in one step.
+  double
+  PFEMProblem::stable_time_step() const
+  {
+    const double v_max = max_particle_speed();
+    const double dt_max = parameters.time.max_time_step;
+    return (v_max > 0.) ?
+             std::min(dt_max, parameters.time.courant_number * h / v_max) :
+             dt_max;
+  }
+
+
+  // @sect3{Step 4: moving the particles}
+  //
+  // Particles in the mesh take the velocity and pressure of their vertex and
+  // move with it. Isolated material particles fly ballistically under
+  // gravity. Wall particles stay where they are.
+  void
+  PFEMProblem::move_particles(const double dt)
+  {
+    for (unsigned int i = 0; i < particles.size(); ++i)
+      {
+        if (particles.is_wall(i))
+          continue;
+        const unsigned int v = mesh.vertex_of_particle[i];
+        if (v != numbers::invalid_unsigned_int)
+          {
+            particles.velocity[i] = vertex_velocity[v];
+            particles.pressure[i] = vertex_pressure[v];
+          }
+        else
+          {
+            particles.velocity[i] += dt * gravity;
+            particles.pressure[i] = 0.;
+          }
+        particles.position[i] += dt * particles.velocity[i];
+      }
+    area_moved = total_area(alpha_shape.triangles, particles.position);
+  }
+
+
+  // @sect3{Step 5: keeping the particle distribution usable}
+  //
+  // Two material particles closer than a fraction of h (they share a kept
+  // edge) are merged into one at their midpoint, with the mean state. A kept
+  // triangle whose circumradius grew beyond the insertion radius gets a new
+  // particle at its centroid, with the state interpolated there (the mean of
+  // its vertices). Both criteria are geometric, as in the publication.
+  void
+  PFEMProblem::update_particle_distribution()
+  {
+    TimerOutput::Scope t(timer, "4 particle insertion/removal");
+    const double       r_remove = parameters.remeshing.removal_distance * h;
+    const double       r_insert = parameters.remeshing.insertion_radius * h;
+    const unsigned int n_old    = particles.size();
+    std::vector<bool>  remove(n_old, false);
+
+    for (const auto &t : alpha_shape.triangles)
+      for (unsigned int e = 0; e < 3; ++e)
+        {
+          const unsigned int a = t[e], b = t[(e + 1) % 3];
+          if (a > b || particles.is_wall(a) || particles.is_wall(b) || remove[a] ||
+              remove[b])
+            continue;
+          if (particles.position[a].distance(particles.position[b]) < r_remove)
+            {
+              particles.position[a] = 0.5 * (particles.position[a] + particles.position[b]);
+              particles.velocity[a] = 0.5 * (particles.velocity[a] + particles.velocity[b]);
+              particles.pressure[a] = 0.5 * (particles.pressure[a] + particles.pressure[b]);
+              particles.accumulated_strain[a] =
+                0.5 * (particles.accumulated_strain[a] + particles.accumulated_strain[b]);
+              remove[b] = true;
+              ++removed;
+            }
+        }
+
+    for (const auto &t : alpha_shape.triangles)
+      {
+        if (remove[t[0]] || remove[t[1]] || remove[t[2]])
+          continue;
+        const Point<dim> &x0 = particles.position[t[0]];
+        const Point<dim> &x1 = particles.position[t[1]];
+        const Point<dim> &x2 = particles.position[t[2]];
+        if (circumradius(x0, x1, x2) <= r_insert)
+          continue;
+        const Point<dim> centroid((x0[0] + x1[0] + x2[0]) / 3., (x0[1] + x1[1] + x2[1]) / 3.);
+        // A centroid that would crowd a vertex (a sliver) is not used.
+        if (std::min({centroid.distance(x0), centroid.distance(x1), centroid.distance(x2)}) <
+            r_remove)
+          continue;
+        Tensor<1, dim> v;
+        double         p = 0., strain = 0.;
+        for (const unsigned int i : t)
+          {
+            v += particles.velocity[i] / 3.;
+            p += particles.pressure[i] / 3.;
+            strain += particles.accumulated_strain[i] / 3.;
+          }
+        particles.add(centroid, ParticleKind::material, v, p, strain);
+        ++inserted;
+      }
+
+    remove.resize(particles.size(), false);
+    particles.remove(remove);
+  }
+
+
+  // @sect3{Measures of the scene}
+  //
+  // The front is the rightmost material particle that belongs to the mesh
+  // (isolated droplets ahead of it are ignored).
+  double
+  PFEMProblem::front_position() const
+  {
+    double front = 0.;
+    for (unsigned int i = 0; i < particles.size(); ++i)
+      if (!particles.is_wall(i) && alpha_shape.in_mesh[i])
+        front = std::max(front, particles.position[i][0]);
+    return front;
+  }
+
+
+  unsigned int
+  PFEMProblem::n_isolated_material() const
+  {
+    unsigned int n = 0;
+    for (unsigned int i = 0; i < particles.size(); ++i)
+      n += (!particles.is_wall(i) && !alpha_shape.in_mesh[i]);
+    return n;
+  }
+
+
+  double
+  PFEMProblem::max_particle_speed() const
+  {
+    double v_max = 0.;
+    for (unsigned int i = 0; i < particles.size(); ++i)
+      v_max = std::max(v_max, particles.velocity[i].norm());
+    return v_max;
+  }
+
+
+  // Kinetic energy per unit thickness, with the particle area h^2 as mass
+  // weight (exact for the initial grid).
+  double
+  PFEMProblem::kinetic_energy() const
+  {
+    double energy = 0.;
+    for (unsigned int i = 0; i < particles.size(); ++i)
+      if (!particles.is_wall(i))
+        energy += 0.5 * parameters.material.density * h * h *
+                  particles.velocity[i].norm_square();
+    return energy;
+  }
+
+
+  // For still water: the largest deviation of the particle pressures from
+  // rho g (H - y), H the highest material particle, relative to rho g H.
+  double
+  PFEMProblem::hydrostatic_pressure_error() const
+  {
+    double top = 0.;
+    for (unsigned int i = 0; i < particles.size(); ++i)
+      if (!particles.is_wall(i))
+        top = std::max(top, particles.position[i][1]);
+    const double rho_g = parameters.material.density * parameters.material.gravity;
+    double       error = 0.;
+    for (unsigned int i = 0; i < particles.size(); ++i)
+      if (!particles.is_wall(i))
+        error = std::max(error,
+                         std::abs(particles.pressure[i] -
+                                  rho_g * (top - particles.position[i][1])));
+    return error / (rho_g * top);
+  }
+
+
+  // @sect3{Output}
+  //
+  // time_series.csv gets one row per step; summary.csv is written at the end;
+  // ParaView files every few steps, with a .pvd index of their times.
+  void
+  PFEMProblem::open_output_files()
+  {
+    std::error_code error;
+    std::filesystem::create_directories(parameters.output.directory, error);
+    if (error)
+      throw InputError("Output/Directory: cannot create '" + parameters.output.directory +
+                       "': " + error.message());
+    time_series.open(parameters.output.directory + "/time_series.csv",
+                     {"step",
+                      "time_s",
+                      "dt_s",
+                      "particles",
+                      "cells",
+                      "area_before_remesh_m2",
+                      "area_after_remesh_m2",
+                      "max_velocity_m_s",
+                      "kinetic_energy_J_m",
+                      "nonlinear_iterations",
+                      "step_cuts",
+                      "inserted",
+                      "removed",
+                      "isolated",
+                      "front_x_m"});
+  }
+
+
+  void
+  PFEMProblem::write_vtu()
+  {
+    TimerOutput::Scope t(timer, "5 output");
+    Vector<float> strain_rate, viscosity;
+    flow_solver.cell_strain_rate_and_viscosity(strain_rate, viscosity);
+
+    std::vector<std::string> names(dim, "velocity");
+    names.emplace_back("pressure");
+    std::vector<DataComponentInterpretation::DataComponentInterpretation> interpretation(
+      dim, DataComponentInterpretation::component_is_part_of_vector);
+    interpretation.push_back(DataComponentInterpretation::component_is_scalar);
+
+    const Vector<double> solution = flow_solver.solution_vector();
+    DataOut<dim>         data_out;
+    data_out.attach_dof_handler(flow_solver.get_dof_handler());
+    data_out.add_data_vector(solution, names, DataOut<dim>::type_dof_data, interpretation);
+    data_out.add_data_vector(strain_rate, "strain_rate");
+    data_out.add_data_vector(viscosity, "viscosity");
+    data_out.build_patches(flow_solver.get_mapping());
+
+    std::ostringstream name;
+    name << "solution-" << std::setw(5) << std::setfill('0') << step << ".vtu";
+    std::ofstream file(parameters.output.directory + "/" + name.str());
+    data_out.write_vtu(file);
+
+    vtu_records.emplace_back(time, name.str());
+    std::ofstream pvd(parameters.output.directory + "/solution.pvd");
+    DataOutBase::write_pvd_record(pvd, vtu_records);
+  }
+
+
+  void
+  PFEMProblem::print_progress(const FlowSolveReport &report) const
+  {
+    std::cout << "step " << std::setw(5) << step << "  t = " << std::setprecision(4)
+              << std::fixed << time << " s  dt = " << std::scientific
+              << std::setprecision(3) << dt << "  particles " << particles.size()
+              << "  cells " << mesh.triangulation.n_active_cells() << "  iterations "
+              << report.nonlinear_iterations << "  |v|max " << std::setprecision(3)
+              << max_particle_speed() << std::defaultfloat << std::endl;
+  }
+
+
+  void
+  PFEMProblem::write_final_summary()
+  {
+    const double wall_time =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
+    auto number = [](const double x) {
+      std::ostringstream s;
+      s << std::setprecision(8) << x;
+      return s.str();
+    };
+
+    // Everything but the wall time is also printed, for the tests.
+    std::vector<std::pair<std::string, std::string>> rows = {
+      {"steps", std::to_string(step)},
+      {"final_time_s", number(time)},
+      {"step_cuts", std::to_string(step_cuts)},
+      {"nonlinear_iterations", std::to_string(total_picard)},
+      {"particles_final", std::to_string(particles.size())},
+      {"material_particles_final", std::to_string(particles.n_material())},
+      {"cells_final", std::to_string(mesh.triangulation.n_active_cells())},
+      {"particles_inserted", std::to_string(inserted)},
+      {"particles_removed", std::to_string(removed)},
+      {"area_initial_m2", number(initial_area)},
+      {"area_final_m2", number(mesh.area)},
+      {"area_change_rel", number(mesh.area / initial_area - 1.)},
+      {"front_x_m", number(front_position())},
+      {"max_velocity_m_s", number(max_particle_speed())},
+      {"kinetic_energy_J_m", number(kinetic_energy())}};
+    if (block_fills_tank(parameters.scene, h))
+      rows.emplace_back("hydrostatic_pressure_error_rel", number(hydrostatic_pressure_error()));
+
+    std::cout << "summary" << std::endl;
+    for (const auto &[name, value] : rows)
+      std::cout << "  " << name << " = " << value << std::endl;
+
+    rows.emplace_back("wall_time_s", number(wall_time));
+    write_summary(parameters.output.directory + "/summary.csv", rows);
+
+    if (parameters.output.timing)
+      {
+        std::vector<std::pair<std::string, std::string>> timing;
+        for (const auto &[section, seconds] :
+             timer.get_summary_data(TimerOutput::total_wall_time))
+          timing.emplace_back(section, number(seconds));
+        timing.emplace_back("total", number(wall_time));
+        write_summary(parameters.output.directory + "/timing.csv", timing);
+      }
+  }
+
+
+  // @sect3{The time loop}
+  //
+  // A step solves on the mesh of time t, moves the particles to t + dt,
+  // repairs the particle distribution and remeshes for the next step. If the
+  // nonlinear solve fails or the step would invert an element, the step is
+  // halved and retried (or the run stops, as the parameters say).
+  void
+  PFEMProblem::run()
+  {
+    start_time = std::chrono::steady_clock::now();
+    open_output_files();
+    create_tank_scene(parameters, particles);
+    remesh();
+    initial_area = mesh.area;
+    std::cout << "pfem: " << particles.n_material() << " material and "
+              << particles.size() - particles.n_material() << " wall particles, "
+              << mesh.triangulation.n_active_cells() << " cells, area " << initial_area
+              << " m^2" << std::endl;
+
+    const double end_time = parameters.time.end_time;
+    while (time < end_time * (1. - 1e-12))
+      {
+        dt = std::min(stable_time_step(), end_time - time);
+
+        FlowSolveReport report;
+        unsigned int    cuts_this_step = 0;
+        while (true)
+          {
+            report = solve_flow(dt);
+            std::string failure = report.failure;
+            if (report.converged && would_invert(dt))
+              failure = "an element would invert";
+            if (failure.empty())
+              break;
+
+            std::ostringstream message;
+            message << "step " << step + 1 << " at t = " << time << " s, dt = " << dt
+                    << " s: " << failure;
+            if (parameters.time.on_failure == FailurePolicy::stop ||
+                dt / 2. < parameters.time.min_time_step)
+              throw NumericalFailure(message.str() + "; stopping");
+            std::cout << message.str() << "; cutting the step" << std::endl;
+            dt /= 2.;
+            ++step_cuts;
+            ++cuts_this_step;
+          }
+
+        total_picard += report.nonlinear_iterations;
+        move_particles(dt);
+        time += dt;
+        ++step;
+
+        const bool write_this_step =
+          parameters.output.vtu_interval > 0 &&
+          (step % parameters.output.vtu_interval == 0 || time >= end_time * (1. - 1e-12));
+        if (write_this_step)
+          write_vtu();
+
+        const unsigned int inserted_before = inserted, removed_before = removed;
+        update_particle_distribution();
+        remesh();
+
+        time_series.write_row({double(step),
+                               time,
+                               dt,
+                               double(particles.size()),
+                               double(mesh.triangulation.n_active_cells()),
+                               area_moved,
+                               mesh.area,
+                               max_particle_speed(),
+                               kinetic_energy(),
+                               double(report.nonlinear_iterations),
+                               double(cuts_this_step),
+                               double(inserted - inserted_before),
+                               double(removed - removed_before),
+                               double(n_isolated_material()),
+                               front_position()});
+
+        if (parameters.output.print_interval > 0 &&
+            step % parameters.output.print_interval == 0)
+          print_progress(report);
+      }
+    write_final_summary();
+  }
+} // namespace PFEM
+
+
+// @sect3{The main function}
+//
+// Bad input and numerical failure end the run with one line on stderr and a
+// non-zero exit code; nothing else is caught here.
+int
+main(int argc, char **argv)
+{
+  dealii::Utilities::MPI::MPI_InitFinalize mpi(argc, argv, 1);
+  if (argc != 2)
+    {
+      std::cerr << "usage: step-pfem scene.prm" << std::endl;
+      return 2;
+    }
+  try
+    {
+      const PFEM::Parameters parameters = PFEM::read_parameters(argv[1]);
+      PFEM::PFEMProblem      problem(parameters);
+      problem.run();
+    }
+  catch (const PFEM::InputError &e)
+    {
+      std::cerr << "step-pfem: error: " << e.what() << std::endl;
+      return 1;
+    }
+  catch (const PFEM::NumericalFailure &e)
+    {
+      std::cerr << "step-pfem: numerical failure: " << e.what() << std::endl;
+      return 3;
+    }
+  return 0;
+}

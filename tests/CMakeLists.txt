@@ -1,0 +1,20 @@
+## deal.II-style test suite: every NAME.cc (linked to the library) and every
+## NAME.prm (run through step-pfem) is compared against NAME.output by numdiff.
+set(TEST_LIBRARIES pfem)
+set(TEST_TARGET step-pfem)
+include_directories(${CMAKE_SOURCE_DIR}/include ${CMAKE_SOURCE_DIR}/tests)
+deal_ii_pickup_tests()
+
+# The real executable on bad input: one line on stderr naming the problem and
+# a non-zero exit code (the messages themselves are checked by bad_input.cc).
+function(pfem_expect_failure name pattern)
+  add_test(NAME ${name}
+    COMMAND sh -c "! \"$0\" \"$@\" 2>stderr.txt && grep -q \"${pattern}\" stderr.txt && test $(wc -l < stderr.txt) -eq 1"
+            $<TARGET_FILE:step-pfem> ${ARGN}
+    WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+endfunction()
+pfem_expect_failure(step_pfem_missing_file "cannot open parameter file"
+  ${CMAKE_CURRENT_SOURCE_DIR}/data/does_not_exist.prm)
+pfem_expect_failure(step_pfem_zero_alpha "Remeshing/Alpha = 0"
+  ${CMAKE_CURRENT_SOURCE_DIR}/data/zero_alpha.prm)
+pfem_expect_failure(step_pfem_no_arguments "usage: step-pfem")

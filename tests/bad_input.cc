@@ -1,0 +1,65 @@
+// Bad input gives one clear line that names the parameter (and the file) and
+// what is allowed: a missing file, a syntax error, an unknown entry, a value
+// outside its pattern, non-positive alpha and h, inconsistent entries.
+
+#include <pfem/parameters.h>
+
+#include "tests.h"
+
+#include <fstream>
+
+using namespace PFEM;
+
+namespace
+{
+  void
+  check_rejected(const std::string &name, const std::string &content)
+  {
+    const std::string filename = name + ".prm";
+    if (!content.empty())
+      std::ofstream(filename) << content;
+    try
+      {
+        read_parameters(filename);
+        deallog << name << ": accepted (WRONG)" << std::endl;
+      }
+    catch (const InputError &e)
+      {
+        const std::string message = e.what();
+        deallog << name << ": " << message << std::endl;
+        deallog << "  one line: " << PFEMTests::check(message.find('\n') == std::string::npos)
+                << std::endl;
+      }
+  }
+} // namespace
+
+int
+main(int argc, char **argv)
+{
+  Utilities::MPI::MPI_InitFinalize mpi(argc, argv, 1);
+  PFEMTests::LogToOutput           log;
+
+  check_rejected("missing_file", "");
+  check_rejected("syntax_error", "subsection Remeshing\n  Alpha 1.2\nend\n");
+  check_rejected("unknown_entry", "subsection Remeshing\n  set Alpah = 1.2\nend\n");
+  check_rejected("unknown_section", "subsection Remeshng\n  set Alpha = 1.2\nend\n");
+  check_rejected("not_a_number", "subsection Remeshing\n  set Alpha = abc\nend\n");
+  check_rejected("negative_alpha", "subsection Remeshing\n  set Alpha = -1\nend\n");
+  check_rejected("zero_alpha", "subsection Remeshing\n  set Alpha = 0\nend\n");
+  check_rejected("zero_spacing", "subsection Remeshing\n  set Particle spacing = 0\nend\n");
+  check_rejected("negative_spacing", "subsection Remeshing\n  set Particle spacing = -0.001\nend\n");
+  check_rejected("insertion_beyond_alpha",
+                 "subsection Remeshing\n  set Alpha = 1.2\n  set Insertion radius = 1.5\nend\n");
+  check_rejected("unknown_rheology", "subsection Material\n  set Rheology = honey\nend\n");
+  check_rejected("zero_density", "subsection Material\n  set Density = 0\nend\n");
+  check_rejected("block_wider_than_tank",
+                 "subsection Scene\n  set Block width = 0.5\n  set Tank width = 0.2\nend\n");
+  check_rejected("wall_layers_out_of_range", "subsection Scene\n  set Wall layers = 20\nend\n");
+  check_rejected("min_step_above_max",
+                 "subsection Time stepping\n  set Minimum time step = 1\n"
+                 "  set Maximum time step = 1e-3\nend\n");
+
+  // A valid file is accepted.
+  std::ofstream("valid.prm") << "subsection Remeshing\n  set Alpha = 1.3\nend\n";
+  deallog << "valid file: alpha = " << read_parameters("valid.prm").remeshing.alpha << std::endl;
+}

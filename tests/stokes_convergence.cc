@@ -1,0 +1,461 @@
+// The flow solver against two known solutions.
+//
+// 1. Steady Stokes (dt = 0, mu = 1) with the manufactured solution
+//      u = curl psi, psi = sin^2(pi x) sin^2(pi y),  p = cos(pi x) cos(pi y)
+//    on the unit square: L2 and H1 errors and their rates under refinement,
+//    for P1-P1 PSPG and Taylor-Hood P2-P1.
+// 2. Water at rest in an open tank (dt > 0, rho = 1000, kappa = 2.2e9): the
+//    hydrostatic state p = rho g (1 - y), v = 0.
+
+#include <deal.II/base/function.h>
+#include <deal.II/base/quadrature_lib.h>
+
+#include <deal.II/dofs/dof_tools.h>
+
+#include <deal.II/fe/fe_values_extractors.h>
+
+#include <deal.II/grid/grid_generator.h>
+#include <deal.II/grid/tria.h>
+
+#include <deal.II/numerics/vector_tools.h>
+
+#include <pfem/flow_solver.h>
+
+#include <cmath>
+#include <limits>
+
+#include "tests.h"
+
+using namespace PFEM;
+
+namespace
+{
+  constexpr int    dim = 2;
+  const double     pi  = numbers::PI;
+  const FEValuesExtractors::Vector velocity(0);
+  const FEValuesExtractors::Scalar pressure(dim);
+
+  Parameters::FlowSolver
+  solver_parameters(const Discretisation discretisation)
+  {
+    Parameters::FlowSolver parameters;
+    parameters.discretisation           = discretisation;
+    parameters.pspg_viscous_constant    = 4.;
+    parameters.pspg_inertia_constant    = 2.;
+    parameters.nonlinear_tolerance      = 1e-8;
+    parameters.max_nonlinear_iterations = 20;
+    parameters.linear_solver            = LinearSolverKind::direct;
+    parameters.direct_solver_package    = "Amesos_Klu";
+    parameters.linear_tolerance         = 1e-10;
+    parameters.max_linear_iterations    = 1000;
+    parameters.ilu_fill                 = 1;
+    return parameters;
+  }
+
+
+
+  const char *
+  name(const Discretisation discretisation)
+  {
+    return discretisation == Discretisation::p1p1_pspg ? "P1-P1 PSPG" :
+                                                         "Taylor-Hood P2-P1";
+  }
+
+
+
+  /// (u_x, u_y, p) of the manufactured solution.
+  class ExactSolution : public Function<dim>
+  {
+  public:
+    ExactSolution()
+      : Function<dim>(dim + 1)
+    {}
+
+    double
+    value(const Point<dim> &x, const unsigned int component) const override
+    {
+      const double sx = std::sin(pi * x[0]), sy = std::sin(pi * x[1]);
+      switch (component)
+        {
+          case 0:
+            return pi * sx * sx * std::sin(2 * pi * x[1]);
+          case 1:
+            return -pi * std::sin(2 * pi * x[0]) * sy * sy;
+          default:
+            return std::cos(pi * x[0]) * std::cos(pi * x[1]);
+        }
+    }
+
+    Tensor<1, dim>
+    gradient(const Point<dim>  &x,
+             const unsigned int component) const override
+    {
+      const double sx = std::sin(pi * x[0]), sy = std::sin(pi * x[1]);
+      const double s2x = std::sin(2 * pi * x[0]), s2y = std::sin(2 * pi * x[1]);
+      const double c2x = std::cos(2 * pi * x[0]), c2y = std::cos(2 * pi * x[1]);
+      Tensor<1, dim> g;
+      switch (component)
+        {
+          case 0:
+            g[0] = pi * pi * s2x * s2y;
+            g[1] = 2 * pi * pi * sx * sx * c2y;
+            break;
+          case 1:
+            g[0] = -2 * pi * pi * c2x * sy * sy;
+            g[1] = -pi * pi * s2x * s2y;
+            break;
+          default:
+            g[0] = -pi * sx * std::cos(pi * x[1]);
+            g[1] = -pi * std::cos(pi * x[0]) * sy;
+        }
+      return g;
+    }
+  };
+
+
+
+  /// f = -div(2 d(u)) + grad p = -laplace u + grad p (u is divergence free).
+  class ManufacturedForce : public Function<dim>
+  {
+  public:
+    ManufacturedForce()
+      : Function<dim>(dim)
+    {}
+
+    double
+    value(const Point<dim> &x, const unsigned int component) const override
+    {
+      const double sx = std::sin(pi * x[0]), sy = std::sin(pi * x[1]);
+      const double p3 = 2 * pi * pi * pi;
+      if (component == 0)
+        return -p3 * std::sin(2 * pi * x[1]) * (1 - 4 * sx * sx) -
+               pi * sx * std::cos(pi * x[1]);
+      return p3 * std::sin(2 * pi * x[0]) * (1 - 4 * sy * sy) -
+             pi * std::cos(pi * x[0]) * sy;
+    }
+  };
+
+
+
+  struct Errors
+  {
+    double velocity_l2;
+    double velocity_h1;
+    double pressure_l2;
+  };
+
+
+
+  double
+  error_norm(const FlowSolver<dim>          &solver,
+             const Vector<double>           &solution,
+             const Function<dim>            &exact,
+             const ComponentSelectFunction<dim> &weight,
+             const VectorTools::NormType     norm)
+  {
+    const DoFHandler<dim> &dof_handler = solver.get_dof_handler();
+    Vector<double> cell_errors(dof_handler.get_triangulation().n_active_cells());
+    VectorTools::integrate_difference(solver.get_mapping(),
+                                      dof_handler,
+                                      solution,
+                                      exact,
+                                      cell_errors,
+                                      QGaussSimplex<dim>(4),
+                                      norm,
+                                      &weight);
+    return VectorTools::compute_global_error(dof_handler.get_triangulation(),
+                                             cell_errors,
+                                             norm);
+  }
+
+
+
+  /// Pin the pressure DoF at the origin to zero (the mean is removed later).
+  void
+  pin_pressure_at_origin(const DoFHandler<dim>     &dof_handler,
+                         AffineConstraints<double> &constraints)
+  {
+    const FiniteElement<dim>            &fe = dof_handler.get_fe();
+    std::vector<types::global_dof_index> dof_indices(fe.n_dofs_per_cell());
+    for (const auto &cell : dof_handler.active_cell_iterators())
+      for (const unsigned int v : cell->vertex_indices())
+        if (cell->vertex(v).norm() < 1e-12)
+          {
+            cell->get_dof_indices(dof_indices);
+            constraints.add_line(
+              dof_indices[fe.component_to_system_index(dim, v)]);
+            return;
+          }
+  }
+
+
+
+  void
+  subtract_pressure_mean(const FlowSolver<dim> &solver,
+                         Vector<double>        &solution)
+  {
+    const DoFHandler<dim> &dof_handler = solver.get_dof_handler();
+    const double           mean =
+      VectorTools::compute_mean_value(solver.get_mapping(),
+                                      dof_handler,
+                                      QGaussSimplex<dim>(4),
+                                      solution,
+                                      dim);
+    const IndexSet pressure_dofs =
+      DoFTools::extract_dofs(dof_handler,
+                             dof_handler.get_fe().component_mask(pressure));
+    for (const auto i : pressure_dofs)
+      solution[i] -= mean;
+  }
+
+
+
+  Errors
+  manufactured_errors(const Discretisation discretisation,
+                      const unsigned int   subdivisions,
+                      unsigned int        &n_dofs)
+  {
+    Triangulation<dim> triangulation;
+    GridGenerator::subdivided_hyper_cube_with_simplices(triangulation,
+                                                        subdivisions);
+
+    const Parameters::FlowSolver parameters = solver_parameters(discretisation);
+    const NewtonianRheology      rheology(1.);
+    FlowSolver<dim>              solver(parameters, rheology);
+
+    const ExactSolution     exact;
+    const ManufacturedForce force;
+    FlowProblem<dim>        problem;
+    problem.density      = 1.;
+    problem.time_step    = 0.;
+    problem.body_force   = &force;
+    problem.make_constraints = [&](const DoFHandler<dim>     &dof_handler,
+                                   AffineConstraints<double> &constraints) {
+      VectorTools::interpolate_boundary_values(
+        solver.get_mapping(),
+        dof_handler,
+        0,
+        exact,
+        constraints,
+        dof_handler.get_fe().component_mask(velocity));
+      pin_pressure_at_origin(dof_handler, constraints);
+    };
+
+    solver.setup(triangulation, problem);
+    const FlowSolveReport report = solver.solve();
+    if (!report.converged || report.nonlinear_iterations != 1)
+      deallog << "solve failed: " << report.failure << std::endl;
+    n_dofs = solver.n_dofs();
+
+    Vector<double> solution = solver.solution_vector();
+    subtract_pressure_mean(solver, solution);
+
+    const ComponentSelectFunction<dim> velocity_weight(std::make_pair(0, dim),
+                                                       dim + 1);
+    const ComponentSelectFunction<dim> pressure_weight(dim, dim + 1);
+    return {error_norm(solver, solution, exact, velocity_weight,
+                       VectorTools::L2_norm),
+            error_norm(solver, solution, exact, velocity_weight,
+                       VectorTools::H1_seminorm),
+            error_norm(solver, solution, exact, pressure_weight,
+                       VectorTools::L2_norm)};
+  }
+
+
+
+  /// Print errors and rates; check the rates of the finest pair.
+  void
+  convergence_study(const Discretisation discretisation,
+                    const Errors        &minimum_rates)
+  {
+    deallog << name(discretisation) << ", steady Stokes, mu = 1" << std::endl;
+    deallog << "    n   dofs   |u-uh|_L2  rate  |u-uh|_H1  rate  |p-ph|_L2  rate"
+            << std::endl;
+
+    Errors       previous{}, rates{};
+    unsigned int n = 4;
+    for (unsigned int level = 0; level < 5; ++level, n *= 2)
+      {
+        unsigned int n_dofs = 0;
+        const Errors e      = manufactured_errors(discretisation, n, n_dofs);
+
+        std::ostringstream line;
+        line << std::setw(5) << n << std::setw(7) << n_dofs
+             << std::scientific << std::setprecision(2);
+        const auto column = [&](const double error, const double coarse,
+                                double &rate) {
+          line << std::setw(11) << error;
+          if (level == 0)
+            line << "      ";
+          else
+            {
+              rate = std::log2(coarse / error);
+              line << std::fixed << std::setprecision(2) << std::setw(6)
+                   << rate << std::scientific;
+            }
+        };
+        column(e.velocity_l2, previous.velocity_l2, rates.velocity_l2);
+        column(e.velocity_h1, previous.velocity_h1, rates.velocity_h1);
+        column(e.pressure_l2, previous.pressure_l2, rates.pressure_l2);
+        deallog << line.str() << std::endl;
+        previous = e;
+      }
+
+    deallog << std::fixed << std::setprecision(1);
+    deallog << "velocity L2 rate >= " << minimum_rates.velocity_l2 << ": "
+            << PFEMTests::check(rates.velocity_l2 >= minimum_rates.velocity_l2)
+            << std::endl;
+    deallog << "velocity H1 rate >= " << minimum_rates.velocity_h1 << ": "
+            << PFEMTests::check(rates.velocity_h1 >= minimum_rates.velocity_h1)
+            << std::endl;
+    deallog << "pressure L2 rate >= " << minimum_rates.pressure_l2 << ": "
+            << PFEMTests::check(rates.pressure_l2 >= minimum_rates.pressure_l2)
+            << std::endl
+            << std::endl;
+    deallog << std::defaultfloat << std::setprecision(6);
+  }
+
+
+
+  /// Boundary id 1 on the top (y = 1), 0 on the bottom and the side walls.
+  void
+  mark_top_boundary(Triangulation<dim> &triangulation)
+  {
+    for (const auto &cell : triangulation.active_cell_iterators())
+      for (const auto &face : cell->face_iterators())
+        if (face->at_boundary() && std::abs(face->center()[1] - 1.) < 1e-12)
+          face->set_boundary_id(1);
+  }
+
+
+
+  struct StillWaterCase
+  {
+    const char *description;
+    double      bulk_modulus;
+    bool        hydrostatic_previous_pressure;
+  };
+
+
+
+  /// One step of water at rest in a tank with an open top: v_n = 0 and p_n
+  /// either hydrostatic or zero. Returns max |v| and max |p - rho g (1 - y)|
+  /// / (rho g) at the vertices.
+  std::pair<double, double>
+  still_water_errors(const Discretisation  discretisation,
+                     const StillWaterCase &still_water)
+  {
+    const double density = 1000., gravity = 9.81, viscosity = 1e-3;
+
+    Triangulation<dim> triangulation;
+    GridGenerator::subdivided_hyper_cube_with_simplices(triangulation, 8);
+    mark_top_boundary(triangulation);
+
+    const Parameters::FlowSolver parameters = solver_parameters(discretisation);
+    const NewtonianRheology      rheology(viscosity);
+    FlowSolver<dim>              solver(parameters, rheology);
+
+    const Functions::ConstantFunction<dim> weight(
+      std::vector<double>{0., -density * gravity});
+    FlowProblem<dim> problem;
+    problem.density          = density;
+    problem.bulk_modulus     = still_water.bulk_modulus;
+    problem.time_step        = 1e-3;
+    problem.body_force       = &weight;
+    problem.make_constraints = [&](const DoFHandler<dim>     &dof_handler,
+                                   AffineConstraints<double> &constraints) {
+      VectorTools::interpolate_boundary_values(
+        solver.get_mapping(),
+        dof_handler,
+        0,
+        Functions::ZeroFunction<dim>(dim + 1),
+        constraints,
+        dof_handler.get_fe().component_mask(velocity));
+    };
+    solver.setup(triangulation, problem);
+
+    const auto &vertices = triangulation.get_vertices();
+    const auto  hydrostatic_pressure = [&](const unsigned int v) {
+      return density * gravity * (1. - vertices[v][1]);
+    };
+    std::vector<Tensor<1, dim>> vertex_velocity(vertices.size());
+    std::vector<double>         vertex_pressure(vertices.size(), 0.);
+    if (still_water.hydrostatic_previous_pressure)
+      for (unsigned int v = 0; v < vertices.size(); ++v)
+        vertex_pressure[v] = hydrostatic_pressure(v);
+    solver.set_previous_state(vertex_velocity, vertex_pressure);
+
+    const FlowSolveReport report = solver.solve();
+    if (!report.converged)
+      deallog << "solve failed: " << report.failure << std::endl;
+
+    solver.extract_vertex_values(vertex_velocity, vertex_pressure);
+    double max_velocity = 0., max_pressure_error = 0.;
+    for (unsigned int v = 0; v < vertices.size(); ++v)
+      {
+        max_velocity = std::max(max_velocity, vertex_velocity[v].norm());
+        max_pressure_error =
+          std::max(max_pressure_error,
+                   std::abs(vertex_pressure[v] - hydrostatic_pressure(v)));
+      }
+
+    Vector<float> cell_strain_rate, cell_viscosity;
+    solver.cell_strain_rate_and_viscosity(cell_strain_rate, cell_viscosity);
+    if (std::abs(cell_viscosity.linfty_norm() - viscosity) > 1e-6 * viscosity)
+      deallog << "wrong cell viscosity " << cell_viscosity.linfty_norm()
+              << std::endl;
+
+    return {max_velocity, max_pressure_error / (density * gravity)};
+  }
+
+
+
+  void
+  still_water(const Discretisation discretisation)
+  {
+    deallog << name(discretisation)
+            << ", water at rest: one step dt = 1e-3 from v_n = 0" << std::endl;
+
+    const double infinity = std::numeric_limits<double>::infinity();
+    const StillWaterCase exact_cases[] = {
+      {"kappa = 2.2e9, p_n hydrostatic", 2.2e9, true},
+      {"kappa = inf,   p_n = 0        ", infinity, false}};
+    for (const StillWaterCase &c : exact_cases)
+      {
+        const auto [max_velocity, pressure_error] =
+          still_water_errors(discretisation, c);
+        deallog << c.description << ": max |v| < 1e-10 m/s: "
+                << PFEMTests::check(max_velocity < 1e-10)
+                << ", max |p - rho g (1-y)|/(rho g) < 1e-10: "
+                << PFEMTests::check(pressure_error < 1e-10) << std::endl;
+      }
+
+    // From p_n = 0 the weight compresses the water during the step: not a
+    // discrete equilibrium. Still, |v| is bounded by the speed at which the
+    // whole column would shrink, H rho g H / (kappa dt) = 4.5e-3 m/s.
+    const auto [max_velocity, pressure_error] =
+      still_water_errors(discretisation,
+                         {"kappa = 2.2e9, p_n = 0", 2.2e9, false});
+    deallog << "kappa = 2.2e9, p_n = 0        : max |v| = " << std::scientific
+            << std::setprecision(2) << max_velocity
+            << " m/s, max |p - rho g (1-y)|/(rho g) = " << pressure_error
+            << std::defaultfloat << std::setprecision(6) << ", |v| < 4.5e-3: "
+            << PFEMTests::check(max_velocity < 4.5e-3) << std::endl
+            << std::endl;
+  }
+} // namespace
+
+
+
+int
+main(int argc, char **argv)
+{
+  Utilities::MPI::MPI_InitFinalize mpi(argc, argv, 1);
+  PFEMTests::LogToOutput           log;
+
+  convergence_study(Discretisation::p1p1_pspg, {1.8, 0.9, 1.0});
+  convergence_study(Discretisation::taylor_hood, {2.8, 1.8, 1.8});
+
+  still_water(Discretisation::p1p1_pspg);
+  still_water(Discretisation::taylor_hood);
+}
