@@ -446,6 +446,50 @@ namespace
                           mid.triangles.size() < all.triangles.size())
       << std::endl;
   }
+  // 8. Dry wall: a block in the corner of a floor and a left wall that both
+  // reach beyond it. Without the dry-wall rule, triangles with two wall
+  // vertices span the dry wall above the block and the dry floor ahead of it
+  // (area beyond the block's); with it, no kept triangle with two wall
+  // vertices has a material-wall edge on the boundary, and the area is the
+  // block's up to the one corner cell that the Delaunay diagonal may leave
+  // out.
+  void
+  test_dry_wall(bool &ccw)
+  {
+    Layout l;
+    l.add_grid(0, 10, 0, 0, /*is_wall=*/true); // floor
+    l.add_grid(0, 0, 1, 8, /*is_wall=*/true);  // left wall
+    l.add_grid(1, 6, 1, 5);                    // block [0, 6h] x [0, 5h]
+    const double block = 30 * h * h;
+
+    const AlphaShape wet = compute_alpha_shape(l.x, l.wall, alpha, h, false);
+    const AlphaShape dry = compute_alpha_shape(l.x, l.wall, alpha, h, true);
+    report("dry wall, rule off", wet, l, ccw);
+    report("dry wall, rule on", dry, l, ccw);
+
+    bool dry_contact_left = false;
+    for (const auto &e : dry.boundary_edges)
+      if (l.wall[e.first] != l.wall[e.second])
+        for (const auto &t : dry.triangles)
+          {
+            const unsigned int n_wall = l.wall[t[0]] + l.wall[t[1]] + l.wall[t[2]];
+            const bool has_edge =
+              (t[0] == e.first || t[1] == e.first || t[2] == e.first) &&
+              (t[0] == e.second || t[1] == e.second || t[2] == e.second);
+            if (n_wall == 2 && has_edge)
+              dry_contact_left = true;
+          }
+    deallog << "dry wall: area / h^2 rule off " << total_area(wet, l) / (h * h)
+            << ", rule on " << total_area(dry, l) / (h * h) << std::endl;
+    deallog << "dry wall: rule off spans dry wall: "
+            << PFEMTests::check(total_area(wet, l) > block * (1 + 1e-12)) << std::endl;
+    deallog << "dry wall: rule on, no dry contact triangle: "
+            << PFEMTests::check(!dry_contact_left) << std::endl;
+    deallog << "dry wall: rule on, area of the block: "
+            << PFEMTests::check(total_area(dry, l) <= block * (1 + 1e-12) &&
+                                total_area(dry, l) >= block - 0.5 * h * h * (1 + 1e-12))
+            << std::endl;
+  }
 } // namespace
 
 
@@ -465,6 +509,7 @@ main(int argc, char **argv)
   test_wall(ccw);
   test_duplicates(ccw);
   test_jittered(ccw);
+  test_dry_wall(ccw);
   // 5.
   deallog << "all kept triangles counter-clockwise: " << PFEMTests::check(ccw)
           << std::endl;
