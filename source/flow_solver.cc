@@ -13,6 +13,9 @@
 
 #include <pfem/flow_solver.h>
 
+#include <Epetra_CrsMatrix.h>
+#include <Epetra_Vector.h>
+
 #include <algorithm>
 #include <cmath>
 #include <sstream>
@@ -60,10 +63,20 @@ namespace PFEM
       double longest_squared = 0.;
       for (unsigned int a = 0; a < cell->n_vertices(); ++a)
         for (unsigned int b = a + 1; b < cell->n_vertices(); ++b)
-          longest_squared = std::max(longest_squared,
-                                     cell->vertex(a).distance_square(
-                                       cell->vertex(b)));
+          longest_squared =
+            std::max(longest_squared,
+                     cell->vertex(a).distance_square(cell->vertex(b)));
       return std::sqrt(longest_squared);
+    }
+
+
+
+    /// The deal.II wrapper hands out its Epetra matrix read-only. Changing
+    /// values in place (no structural change) keeps the wrapper valid.
+    Epetra_CrsMatrix &
+    writable_epetra_matrix(TrilinosWrappers::SparseMatrix &matrix)
+    {
+      return const_cast<Epetra_CrsMatrix &>(matrix.trilinos_matrix());
     }
 
 
@@ -78,9 +91,12 @@ namespace PFEM
         {
           std::ostringstream text;
           deal_ii_exception->print_info(text);
-          std::string info = text.str();
-          std::replace(info.begin(), info.end(), '\n', ' ');
-          return std::string(deal_ii_exception->get_exc_name()) + ": " + info;
+          // One line, single spaces.
+          std::istringstream words(text.str());
+          std::string        info, word;
+          while (words >> word)
+            info += (info.empty() ? "" : " ") + word;
+          return info;
         }
       return exception.what();
     }
@@ -106,15 +122,26 @@ namespace PFEM
     for (unsigned int i = 0; i < n; ++i)
       scratch.dof_component[i] = fe.system_to_component_index(i).first;
 
+    const unsigned int n_velocity = fe.base_element(0).n_dofs_per_cell();
+    const unsigned int n_pressure = fe.base_element(1).n_dofs_per_cell();
+    for (unsigned int c = 0; c < dim; ++c)
+      for (unsigned int a = 0; a < n_velocity; ++a)
+        scratch.velocity_dof.push_back(fe.component_to_system_index(c, a));
+    for (unsigned int b = 0; b < n_pressure; ++b)
+      scratch.pressure_dof.push_back(fe.component_to_system_index(dim, b));
+    scratch.velocity_phi.resize(n_velocity);
+    scratch.velocity_grad.resize(n_velocity);
+    scratch.pressure_phi.resize(n_pressure);
+    scratch.pressure_grad.resize(n_pressure);
+
     const unsigned int n_q = quadrature.size();
     scratch.viscosity.resize(n_q);
     scratch.explicit_force.resize(n_q);
     scratch.previous_pressure.resize(n_q);
     scratch.body_force_values.resize(n_q, Vector<double>(dim));
-    scratch.phi.resize(n);
-    scratch.grad_phi.resize(n);
     scratch.local_solution.reinit(n);
     scratch.local_previous_solution.reinit(n);
+    scratch.column_indices.resize(n);
     scratch.matrix.reinit(n, n);
     scratch.rhs.reinit(n);
   }
@@ -129,8 +156,7 @@ namespace PFEM
     problem = flow_problem;
 
     const bool transient = problem.time_step > 0.;
-    inertia_coefficient =
-      transient ? problem.density / problem.time_step : 0.;
+    inertia_coefficient  = transient ? problem.density / problem.time_step : 0.;
     compressibility_coefficient =
       transient ? 1. / (problem.bulk_modulus * problem.time_step) : 0.;
 
@@ -141,7 +167,10 @@ namespace PFEM
 
     dof_handler.reinit(triangulation);
     dof_handler.distribute_dofs(fe);
-    DoFRenumbering::Cuthill_McKee(dof_handler);
+    // KLU orders the matrix itself (AMD): renumbering only costs set-up time
+    // there (measured). ILU needs a bandwidth-reducing order.
+    if (parameters.linear_solver == LinearSolverKind::iterative)
+      DoFRenumbering::Cuthill_McKee(dof_handler);
 
     is_velocity_dof.assign(dof_handler.n_dofs(), false);
     for (const auto &cell : dof_handler.active_cell_iterators())
@@ -168,6 +197,7 @@ namespace PFEM
     system_rhs.reinit(all_dofs, MPI_COMM_WORLD);
     solution.reinit(all_dofs, MPI_COMM_WORLD);
     previous_solution.reinit(all_dofs, MPI_COMM_WORLD);
+    dof_scaling.reinit(all_dofs, MPI_COMM_WORLD);
 
     current_values.reinit(dof_handler.n_dofs());
     previous_values.reinit(dof_handler.n_dofs());
@@ -304,25 +334,11 @@ namespace PFEM
 
   template <int dim>
   void
-  FlowSolver<dim>::assemble_cell_system(
-    const typename DoFHandler<dim>::active_cell_iterator &cell)
+  FlowSolver<dim>::evaluate_explicit_terms()
   {
-    const FEValues<dim> &values  = *fe_values;
-    const unsigned int   n       = values.dofs_per_cell;
-    const unsigned int   n_q     = values.n_quadrature_points;
-    const double         inertia = inertia_coefficient;
-    const double         compressibility = compressibility_coefficient;
+    const FEValues<dim> &values = *fe_values;
+    const unsigned int   n_q    = values.n_quadrature_points;
 
-    evaluate_rheology(values, scratch.local_solution, scratch.viscosity, nullptr);
-    double viscosity_integral = 0., measure = 0.;
-    for (unsigned int q = 0; q < n_q; ++q)
-      {
-        viscosity_integral += scratch.viscosity[q] * values.JxW(q);
-        measure += values.JxW(q);
-      }
-    const double tau = stabilisation_parameter(cell, viscosity_integral / measure);
-
-    // The explicit momentum forcing f + rho/dt v_n and the old pressure.
     if (problem.body_force != nullptr)
       problem.body_force->vector_value_list(values.get_quadrature_points(),
                                             scratch.body_force_values);
@@ -332,83 +348,246 @@ namespace PFEM
         for (unsigned int c = 0; c < dim; ++c)
           force[c] = problem.body_force ? scratch.body_force_values[q][c] : 0.;
         scratch.previous_pressure[q] = 0.;
-        if (inertia == 0. && compressibility == 0.)
+        if (inertia_coefficient == 0. && compressibility_coefficient == 0.)
           continue;
-        for (unsigned int i = 0; i < n; ++i)
+        for (unsigned int i = 0; i < values.dofs_per_cell; ++i)
           {
-            const unsigned int component = scratch.dof_component[i];
-            const double value = scratch.local_previous_solution[i] *
-                                 values.shape_value(i, q);
-            if (component < dim)
-              force[component] += inertia * value;
+            const double value =
+              scratch.local_previous_solution[i] * values.shape_value(i, q);
+            if (scratch.dof_component[i] < dim)
+              force[scratch.dof_component[i]] += inertia_coefficient * value;
             else
               scratch.previous_pressure[q] += value;
           }
       }
+  }
 
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::load_shape_functions(const unsigned int q)
+  {
+    const FEValues<dim> &values = *fe_values;
+    for (unsigned int a = 0; a < scratch.velocity_phi.size(); ++a)
+      {
+        scratch.velocity_phi[a] =
+          values.shape_value(scratch.velocity_dof[a], q);
+        scratch.velocity_grad[a] =
+          values.shape_grad(scratch.velocity_dof[a], q);
+      }
+    for (unsigned int b = 0; b < scratch.pressure_phi.size(); ++b)
+      {
+        scratch.pressure_phi[b] =
+          values.shape_value(scratch.pressure_dof[b], q);
+        scratch.pressure_grad[b] =
+          values.shape_grad(scratch.pressure_dof[b], q);
+      }
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::add_gradient_terms(const double viscosity_weight,
+                                      const double stabilisation_weight)
+  {
     FullMatrix<double> &matrix = scratch.matrix;
-    Vector<double>     &rhs    = scratch.rhs;
-    matrix                     = 0.;
-    rhs                        = 0.;
-    const std::vector<unsigned int> &component = scratch.dof_component;
-    std::vector<double>             &phi       = scratch.phi;
-    std::vector<Tensor<1, dim>>     &grad_phi  = scratch.grad_phi;
+    const unsigned int  n_v    = scratch.velocity_phi.size();
+    const auto         &u      = scratch.velocity_dof;
+    const auto         &p      = scratch.pressure_dof;
+    const auto         &Gv     = scratch.velocity_grad;
+    const auto         &Gp     = scratch.pressure_grad;
+    const double        mu     = viscosity_weight;
 
+    // 2 mu (d(v):d(w) - div v div w / 3), symmetric: fill b <= a, mirror.
+    for (unsigned int a = 0; a < n_v; ++a)
+      for (unsigned int b = 0; b <= a; ++b)
+        {
+          const double laplacian = mu * (Gv[a] * Gv[b]);
+          for (unsigned int c = 0; c < dim; ++c)
+            for (unsigned int d = 0; d < dim; ++d)
+              {
+                const double entry =
+                  mu * (Gv[a][d] * Gv[b][c] - (2. / 3.) * Gv[a][c] * Gv[b][d]) +
+                  (c == d ? laplacian : 0.);
+                matrix(u[c * n_v + a], u[d * n_v + b]) += entry;
+                if (b != a)
+                  matrix(u[d * n_v + b], u[c * n_v + a]) += entry;
+              }
+        }
+
+    // PSPG: -tau grad p . grad q
+    if (stabilisation_weight != 0.)
+      for (unsigned int a = 0; a < p.size(); ++a)
+        for (unsigned int b = 0; b < p.size(); ++b)
+          matrix(p[a], p[b]) -= stabilisation_weight * (Gp[a] * Gp[b]);
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::add_value_terms(const unsigned int q,
+                                   const double       dx,
+                                   const double       tau)
+  {
+    FullMatrix<double>   &matrix          = scratch.matrix;
+    Vector<double>       &rhs             = scratch.rhs;
+    const unsigned int    n_v             = scratch.velocity_phi.size();
+    const unsigned int    n_p             = scratch.pressure_phi.size();
+    const auto           &u               = scratch.velocity_dof;
+    const auto           &p               = scratch.pressure_dof;
+    const auto           &Nv              = scratch.velocity_phi;
+    const auto           &Gv              = scratch.velocity_grad;
+    const auto           &Np              = scratch.pressure_phi;
+    const auto           &Gp              = scratch.pressure_grad;
+    const double          inertia         = inertia_coefficient * dx;
+    const double          compressibility = compressibility_coefficient * dx;
+    const Tensor<1, dim> &force           = scratch.explicit_force[q];
+
+    for (unsigned int a = 0; a < n_v; ++a)
+      {
+        // rho/dt v.w
+        if (inertia != 0.)
+          for (unsigned int b = 0; b < n_v; ++b)
+            {
+              const double mass = inertia * Nv[a] * Nv[b];
+              for (unsigned int c = 0; c < dim; ++c)
+                matrix(u[c * n_v + a], u[c * n_v + b]) += mass;
+            }
+
+        // -p div w, and -q div v - tau rho/dt v . grad q
+        for (unsigned int b = 0; b < n_p; ++b)
+          for (unsigned int c = 0; c < dim; ++c)
+            {
+              const double divergence = Np[b] * Gv[a][c] * dx;
+              matrix(u[c * n_v + a], p[b]) -= divergence;
+              matrix(p[b], u[c * n_v + a]) -=
+                divergence + tau * inertia * Nv[a] * Gp[b][c];
+            }
+
+        for (unsigned int c = 0; c < dim; ++c)
+          rhs(u[c * n_v + a]) += Nv[a] * force[c] * dx;
+      }
+
+    // -(1/(kappa dt)) p q and the right-hand sides of the mass equation
+    for (unsigned int a = 0; a < n_p; ++a)
+      {
+        if (compressibility != 0.)
+          for (unsigned int b = 0; b < n_p; ++b)
+            matrix(p[a], p[b]) -= compressibility * Np[a] * Np[b];
+        rhs(p[a]) -= compressibility * scratch.previous_pressure[q] * Np[a] +
+                     tau * (force * Gp[a]) * dx;
+      }
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::assemble_cell_system(
+    const typename DoFHandler<dim>::active_cell_iterator &cell)
+  {
+    const FEValues<dim> &values = *fe_values;
+    const unsigned int   n_q    = values.n_quadrature_points;
+
+    evaluate_rheology(values,
+                      scratch.local_solution,
+                      scratch.viscosity,
+                      nullptr);
+    double viscosity_integral = 0., measure = 0.;
     for (unsigned int q = 0; q < n_q; ++q)
       {
-        const double dx = values.JxW(q);
-        const double mu = scratch.viscosity[q] * dx;
-        for (unsigned int i = 0; i < n; ++i)
-          {
-            phi[i]      = values.shape_value(i, q);
-            grad_phi[i] = values.shape_grad(i, q);
-          }
-        const Tensor<1, dim> &force = scratch.explicit_force[q];
+        viscosity_integral += scratch.viscosity[q] * values.JxW(q);
+        measure += values.JxW(q);
+      }
+    if (!std::isfinite(viscosity_integral))
+      throw NumericalFailure("the rheology gave a non-finite viscosity");
+    const double tau =
+      stabilisation_parameter(cell, viscosity_integral / measure);
+    evaluate_explicit_terms();
 
-        for (unsigned int i = 0; i < n; ++i)
+    scratch.matrix = 0.;
+    scratch.rhs    = 0.;
+    if (velocity_degree(parameters.discretisation) == 1)
+      add_linear_element_terms(viscosity_integral, measure, tau);
+    else
+      for (unsigned int q = 0; q < n_q; ++q)
+        {
+          load_shape_functions(q);
+          const double dx = values.JxW(q);
+          add_value_terms(q, dx, tau);
+          add_gradient_terms(scratch.viscosity[q] * dx, tau * dx);
+        }
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::add_linear_element_terms(const double viscosity_integral,
+                                            const double measure,
+                                            const double tau)
+  {
+    // P1-P1 on an affine simplex: all gradients are constant, so every term
+    // is a gradient times an integral of at most two shape function values.
+    // Velocity and pressure share the base element.
+    constexpr unsigned int n = dim + 1;
+    AssertDimension(scratch.velocity_phi.size(), n);
+    const FEValues<dim> &values = *fe_values;
+
+    double         mass[n][n]                  = {};
+    double         mean[n]                     = {};
+    double         previous_pressure_moment[n] = {};
+    Tensor<1, dim> force_moment[n];
+    Tensor<1, dim> force_integral;
+    for (unsigned int q = 0; q < values.n_quadrature_points; ++q)
+      {
+        const double          dx    = values.JxW(q);
+        const Tensor<1, dim> &force = scratch.explicit_force[q];
+        force_integral += dx * force;
+        for (unsigned int a = 0; a < n; ++a)
           {
-            const unsigned int ci = component[i];
-            const Tensor<1, dim> &gi = grad_phi[i];
-            if (ci < dim) // momentum test function phi_i e_ci
-              {
-                for (unsigned int j = 0; j < n; ++j)
-                  {
-                    const unsigned int cj = component[j];
-                    const Tensor<1, dim> &gj = grad_phi[j];
-                    if (cj < dim)
-                      {
-                        // 2 mu (d(v):d(w) - div v div w / 3) + rho/dt v.w
-                        double a = mu * (gi[cj] * gj[ci] -
-                                         (2. / 3.) * gi[ci] * gj[cj]);
-                        if (ci == cj)
-                          a += mu * (gi * gj) + inertia * dx * phi[i] * phi[j];
-                        matrix(i, j) += a;
-                      }
-                    else
-                      matrix(i, j) -= phi[j] * gi[ci] * dx;
-                  }
-                rhs(i) += phi[i] * force[ci] * dx;
-              }
-            else // mass test function q_i, with the PSPG residual
-              {
-                for (unsigned int j = 0; j < n; ++j)
-                  {
-                    const unsigned int cj = component[j];
-                    if (cj < dim)
-                      matrix(i, j) -= (phi[i] * grad_phi[j][cj] +
-                                       tau * inertia * phi[j] * gi[cj]) *
-                                      dx;
-                    else
-                      matrix(i, j) -= (compressibility * phi[i] * phi[j] +
-                                       tau * (gi * grad_phi[j])) *
-                                      dx;
-                  }
-                rhs(i) -= (compressibility * scratch.previous_pressure[q] *
-                             phi[i] +
-                           tau * (force * gi)) *
-                          dx;
-              }
+            const double phi_a = values.shape_value(scratch.pressure_dof[a], q);
+            mean[a] += dx * phi_a;
+            force_moment[a] += (dx * phi_a) * force;
+            previous_pressure_moment[a] +=
+              dx * phi_a * scratch.previous_pressure[q];
+            for (unsigned int b = 0; b < n; ++b)
+              mass[a][b] +=
+                dx * phi_a * values.shape_value(scratch.pressure_dof[b], q);
           }
+      }
+
+    load_shape_functions(0);
+    add_gradient_terms(viscosity_integral, tau * measure);
+
+    FullMatrix<double> &matrix          = scratch.matrix;
+    Vector<double>     &rhs             = scratch.rhs;
+    const auto         &u               = scratch.velocity_dof;
+    const auto         &p               = scratch.pressure_dof;
+    const auto         &G               = scratch.velocity_grad;
+    const double        inertia         = inertia_coefficient;
+    const double        compressibility = compressibility_coefficient;
+    for (unsigned int a = 0; a < n; ++a)
+      {
+        for (unsigned int b = 0; b < n; ++b)
+          {
+            for (unsigned int c = 0; c < dim; ++c)
+              {
+                // rho/dt v.w; -p div w; -q div v - tau rho/dt v.grad q
+                matrix(u[c * n + a], u[c * n + b]) += inertia * mass[a][b];
+                matrix(u[c * n + a], p[b]) -= mean[b] * G[a][c];
+                matrix(p[b], u[c * n + a]) -=
+                  mean[b] * G[a][c] + tau * inertia * mean[a] * G[b][c];
+              }
+            matrix(p[a], p[b]) -= compressibility * mass[a][b];
+          }
+        for (unsigned int c = 0; c < dim; ++c)
+          rhs(u[c * n + a]) += force_moment[a][c];
+        rhs(p[a]) -= compressibility * previous_pressure_moment[a] +
+                     tau * (force_integral * G[a]);
       }
   }
 
@@ -421,9 +600,9 @@ namespace PFEM
     system_matrix = 0.;
     system_rhs    = 0.;
 
-    const bool need_iterate  = !rheology.is_linear();
-    const bool need_previous = inertia_coefficient != 0. ||
-                               compressibility_coefficient != 0.;
+    const bool need_iterate = !rheology.is_linear();
+    const bool need_previous =
+      inertia_coefficient != 0. || compressibility_coefficient != 0.;
     for (const auto &cell : dof_handler.active_cell_iterators())
       {
         fe_values->reinit(cell);
@@ -431,17 +610,14 @@ namespace PFEM
         for (unsigned int i = 0; i < scratch.dof_indices.size(); ++i)
           {
             if (need_iterate)
-              scratch.local_solution[i] = current_values[scratch.dof_indices[i]];
+              scratch.local_solution[i] =
+                current_values[scratch.dof_indices[i]];
             if (need_previous)
               scratch.local_previous_solution[i] =
                 previous_values[scratch.dof_indices[i]];
           }
         assemble_cell_system(cell);
-        constraints.distribute_local_to_global(scratch.matrix,
-                                               scratch.rhs,
-                                               scratch.dof_indices,
-                                               system_matrix,
-                                               system_rhs);
+        add_cell_to_system();
       }
     system_matrix.compress(VectorOperation::add);
     system_rhs.compress(VectorOperation::add);
@@ -450,20 +626,106 @@ namespace PFEM
 
 
   template <int dim>
+  void
+  FlowSolver<dim>::add_cell_to_system()
+  {
+    const std::vector<types::global_dof_index> &dofs = scratch.dof_indices;
+    if (std::any_of(dofs.begin(), dofs.end(), [this](const auto i) {
+          return constraints.is_constrained(i);
+        }))
+      {
+        constraints.distribute_local_to_global(
+          scratch.matrix, scratch.rhs, dofs, system_matrix, system_rhs);
+        return;
+      }
+
+    // Most cells have no constrained DoF: add the cell matrix row by row
+    // with local Epetra indices, much cheaper than the general path.
+    Epetra_CrsMatrix &matrix = writable_epetra_matrix(system_matrix);
+    const int         n      = dofs.size();
+    for (int i = 0; i < n; ++i)
+      scratch.column_indices[i] = matrix.LCID(static_cast<int>(dofs[i]));
+    for (int i = 0; i < n; ++i)
+      {
+        const int error =
+          matrix.SumIntoMyValues(matrix.LRID(static_cast<int>(dofs[i])),
+                                 n,
+                                 &scratch.matrix(i, 0),
+                                 scratch.column_indices.data());
+        (void)error;
+        Assert(error == 0, ExcTrilinosError(error));
+      }
+    system_rhs.add(dofs, scratch.rhs);
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::equilibrate_system()
+  {
+    // Symmetric scaling D A D y = D b, x = D y. Velocity rows by their
+    // diagonal; pressure rows by the diagonal of the approximate Schur
+    // complement C + B diag(A)^-1 B^T, which is nonzero for Taylor-Hood too.
+    // Without it KLU pivots off the diagonal and fills in badly (20-40x
+    // slower) or loses accuracy, for mu = 1e9 or rho/dt = 1e6.
+    Epetra_CrsMatrix &matrix  = writable_epetra_matrix(system_matrix);
+    Epetra_Vector    &scaling = *dof_scaling.trilinos_vector()(0);
+    Epetra_Vector     diagonal(matrix.RowMap());
+    matrix.ExtractDiagonalCopy(diagonal);
+
+    for (int row = 0; row < matrix.NumMyRows(); ++row)
+      {
+        double weight = std::abs(diagonal[row]);
+        if (!is_velocity_dof[matrix.GRID(row)])
+          {
+            int     n_entries;
+            double *entries;
+            int    *columns;
+            matrix.ExtractMyRowView(row, n_entries, entries, columns);
+            for (int k = 0; k < n_entries; ++k)
+              {
+                const int column = matrix.GCID(columns[k]);
+                const int j      = matrix.LRID(column);
+                if (is_velocity_dof[column] && diagonal[j] != 0.)
+                  weight += entries[k] * entries[k] / std::abs(diagonal[j]);
+              }
+          }
+        scaling[row] = weight > 0. ? 1. / std::sqrt(weight) : 1.;
+      }
+
+    matrix.LeftScale(scaling);
+    matrix.RightScale(scaling);
+    system_rhs.scale(dof_scaling);
+  }
+
+
+
+  template <int dim>
   unsigned int
   FlowSolver<dim>::solve_linear_system()
   {
+    equilibrate_system();
+
     unsigned int iterations = 0;
     if (parameters.linear_solver == LinearSolverKind::direct)
       {
-        SolverControl control(1, 0., /*log_history=*/false, /*log_result=*/false);
-        TrilinosWrappers::SolverDirect::AdditionalData data(
-          false, parameters.direct_solver_package);
-        TrilinosWrappers::SolverDirect solver(control, data);
+        SolverControl                  control(1,
+                              0.,
+                              /*log_history=*/false,
+                              /*log_result=*/false);
+        TrilinosWrappers::SolverDirect solver(
+          control,
+          TrilinosWrappers::SolverDirect::AdditionalData(
+            false, parameters.direct_solver_package));
         solver.solve(system_matrix, solution, system_rhs);
       }
     else
       {
+        // Start from the last iterate, in the scaled unknowns y = D^-1 x.
+        Epetra_MultiVector &x = solution.trilinos_vector();
+        x.ReciprocalMultiply(1., *dof_scaling.trilinos_vector()(0), x, 0.);
+
         SolverControl control(parameters.max_linear_iterations,
                               parameters.linear_tolerance *
                                 system_rhs.l2_norm(),
@@ -478,6 +740,7 @@ namespace PFEM
         solver.solve(system_matrix, solution, system_rhs, preconditioner);
         iterations = control.last_step();
       }
+    solution.scale(dof_scaling);
     constraints.distribute(solution);
     return iterations;
   }
@@ -518,7 +781,25 @@ namespace PFEM
     for (unsigned int k = 1; k <= max_iterations; ++k)
       {
         report.nonlinear_iterations = k;
-        assemble_system();
+        try
+          {
+            assemble_system();
+          }
+        catch (const NumericalFailure &failure)
+          {
+            report.failure = failure.what() +
+                             std::string(" (Picard iteration ") +
+                             std::to_string(k) + ")";
+            return report;
+          }
+        if (!std::isfinite(system_matrix.frobenius_norm()) ||
+            !std::isfinite(system_rhs.l2_norm()))
+          {
+            report.failure = "the assembled system contains NaN or infinite "
+                             "values (viscosity or data; Picard iteration " +
+                             std::to_string(k) + ")";
+            return report;
+          }
         try
           {
             report.linear_iterations += solve_linear_system();
@@ -577,14 +858,14 @@ namespace PFEM
     strain_rate.reinit(triangulation.n_active_cells());
     viscosity.reinit(triangulation.n_active_cells());
 
-    FEValues<dim>        cell_values(mapping,
+    FEValues<dim>       cell_values(mapping,
                               fe,
                               quadrature,
                               update_values | update_gradients |
                                 update_JxW_values);
-    const unsigned int   n_q = quadrature.size();
-    std::vector<double>  point_strain_rate(n_q), point_viscosity(n_q);
-    Vector<double>       local_solution(fe.n_dofs_per_cell());
+    const unsigned int  n_q = quadrature.size();
+    std::vector<double> point_strain_rate(n_q), point_viscosity(n_q);
+    Vector<double>      local_solution(fe.n_dofs_per_cell());
 
     for (const auto &cell : dof_handler.active_cell_iterators())
       {

@@ -1,11 +1,13 @@
 // The flow solver against two known solutions.
 //
 // 1. Steady Stokes (dt = 0, mu = 1) with the manufactured solution
-//      u = curl psi, psi = sin^2(pi x) sin^2(pi y),  p = cos(pi x) cos(pi y)
+//      u = (1, 1/2) + curl psi, psi = sin^2(pi x) sin^2(pi y),
+//      p = cos(pi x) cos(pi y)
 //    on the unit square: L2 and H1 errors and their rates under refinement,
 //    for P1-P1 PSPG and Taylor-Hood P2-P1.
-// 2. Water at rest in an open tank (dt > 0, rho = 1000, kappa = 2.2e9): the
-//    hydrostatic state p = rho g (1 - y), v = 0.
+// 2. Water in an open tank (dt > 0, rho = 1000, kappa = 2.2e9): at rest
+//    with hydrostatic pressure it must stay so exactly; starting from p = 0
+//    it compresses under its weight as the 1D analysis predicts.
 
 #include <deal.II/base/function.h>
 #include <deal.II/base/quadrature_lib.h>
@@ -21,8 +23,10 @@
 
 #include <pfem/flow_solver.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
+#include <sstream>
 
 #include "tests.h"
 
@@ -30,8 +34,8 @@ using namespace PFEM;
 
 namespace
 {
-  constexpr int    dim = 2;
-  const double     pi  = numbers::PI;
+  constexpr int                    dim = 2;
+  const double                     pi  = numbers::PI;
   const FEValuesExtractors::Vector velocity(0);
   const FEValuesExtractors::Scalar pressure(dim);
 
@@ -63,7 +67,8 @@ namespace
 
 
 
-  /// (u_x, u_y, p) of the manufactured solution.
+  /// (u_x, u_y, p) of the manufactured solution. The uniform flow (1, 1/2)
+  /// added to curl psi makes the Dirichlet data inhomogeneous.
   class ExactSolution : public Function<dim>
   {
   public:
@@ -78,17 +83,16 @@ namespace
       switch (component)
         {
           case 0:
-            return pi * sx * sx * std::sin(2 * pi * x[1]);
+            return 1. + pi * sx * sx * std::sin(2 * pi * x[1]);
           case 1:
-            return -pi * std::sin(2 * pi * x[0]) * sy * sy;
+            return 0.5 - pi * std::sin(2 * pi * x[0]) * sy * sy;
           default:
             return std::cos(pi * x[0]) * std::cos(pi * x[1]);
         }
     }
 
     Tensor<1, dim>
-    gradient(const Point<dim>  &x,
-             const unsigned int component) const override
+    gradient(const Point<dim> &x, const unsigned int component) const override
     {
       const double sx = std::sin(pi * x[0]), sy = std::sin(pi * x[1]);
       const double s2x = std::sin(2 * pi * x[0]), s2y = std::sin(2 * pi * x[1]);
@@ -147,14 +151,15 @@ namespace
 
 
   double
-  error_norm(const FlowSolver<dim>          &solver,
-             const Vector<double>           &solution,
-             const Function<dim>            &exact,
+  error_norm(const FlowSolver<dim>              &solver,
+             const Vector<double>               &solution,
+             const Function<dim>                &exact,
              const ComponentSelectFunction<dim> &weight,
-             const VectorTools::NormType     norm)
+             const VectorTools::NormType         norm)
   {
     const DoFHandler<dim> &dof_handler = solver.get_dof_handler();
-    Vector<double> cell_errors(dof_handler.get_triangulation().n_active_cells());
+    Vector<double>         cell_errors(
+      dof_handler.get_triangulation().n_active_cells());
     VectorTools::integrate_difference(solver.get_mapping(),
                                       dof_handler,
                                       solution,
@@ -195,12 +200,8 @@ namespace
                          Vector<double>        &solution)
   {
     const DoFHandler<dim> &dof_handler = solver.get_dof_handler();
-    const double           mean =
-      VectorTools::compute_mean_value(solver.get_mapping(),
-                                      dof_handler,
-                                      QGaussSimplex<dim>(4),
-                                      solution,
-                                      dim);
+    const double           mean        = VectorTools::compute_mean_value(
+      solver.get_mapping(), dof_handler, QGaussSimplex<dim>(4), solution, dim);
     const IndexSet pressure_dofs =
       DoFTools::extract_dofs(dof_handler,
                              dof_handler.get_fe().component_mask(pressure));
@@ -226,9 +227,9 @@ namespace
     const ExactSolution     exact;
     const ManufacturedForce force;
     FlowProblem<dim>        problem;
-    problem.density      = 1.;
-    problem.time_step    = 0.;
-    problem.body_force   = &force;
+    problem.density          = 1.;
+    problem.time_step        = 0.;
+    problem.body_force       = &force;
     problem.make_constraints = [&](const DoFHandler<dim>     &dof_handler,
                                    AffineConstraints<double> &constraints) {
       VectorTools::interpolate_boundary_values(
@@ -253,12 +254,15 @@ namespace
     const ComponentSelectFunction<dim> velocity_weight(std::make_pair(0, dim),
                                                        dim + 1);
     const ComponentSelectFunction<dim> pressure_weight(dim, dim + 1);
-    return {error_norm(solver, solution, exact, velocity_weight,
-                       VectorTools::L2_norm),
-            error_norm(solver, solution, exact, velocity_weight,
+    return {error_norm(
+              solver, solution, exact, velocity_weight, VectorTools::L2_norm),
+            error_norm(solver,
+                       solution,
+                       exact,
+                       velocity_weight,
                        VectorTools::H1_seminorm),
-            error_norm(solver, solution, exact, pressure_weight,
-                       VectorTools::L2_norm)};
+            error_norm(
+              solver, solution, exact, pressure_weight, VectorTools::L2_norm)};
   }
 
 
@@ -269,8 +273,9 @@ namespace
                     const Errors        &minimum_rates)
   {
     deallog << name(discretisation) << ", steady Stokes, mu = 1" << std::endl;
-    deallog << "    n   dofs   |u-uh|_L2  rate  |u-uh|_H1  rate  |p-ph|_L2  rate"
-            << std::endl;
+    deallog
+      << "    n   dofs   |u-uh|_L2  rate  |u-uh|_H1  rate  |p-ph|_L2  rate"
+      << std::endl;
 
     Errors       previous{}, rates{};
     unsigned int n = 4;
@@ -280,20 +285,20 @@ namespace
         const Errors e      = manufactured_errors(discretisation, n, n_dofs);
 
         std::ostringstream line;
-        line << std::setw(5) << n << std::setw(7) << n_dofs
-             << std::scientific << std::setprecision(2);
-        const auto column = [&](const double error, const double coarse,
-                                double &rate) {
-          line << std::setw(11) << error;
-          if (level == 0)
-            line << "      ";
-          else
-            {
-              rate = std::log2(coarse / error);
-              line << std::fixed << std::setprecision(2) << std::setw(6)
-                   << rate << std::scientific;
-            }
-        };
+        line << std::setw(5) << n << std::setw(7) << n_dofs << std::scientific
+             << std::setprecision(2);
+        const auto column =
+          [&](const double error, const double coarse, double &rate) {
+            line << std::setw(11) << error;
+            if (level == 0)
+              line << "      ";
+            else
+              {
+                rate = std::log2(coarse / error);
+                line << std::fixed << std::setprecision(2) << std::setw(6)
+                     << rate << std::scientific;
+              }
+          };
         column(e.velocity_l2, previous.velocity_l2, rates.velocity_l2);
         column(e.velocity_h1, previous.velocity_h1, rates.velocity_h1);
         column(e.pressure_l2, previous.pressure_l2, rates.pressure_l2);
@@ -329,23 +334,32 @@ namespace
 
 
 
-  struct StillWaterCase
+  /// Vertex values after one step of water in a tank with an open top.
+  struct StillWater
   {
-    const char *description;
-    double      bulk_modulus;
-    bool        hydrostatic_previous_pressure;
+    std::vector<Point<dim>>     vertices;
+    std::vector<Tensor<1, dim>> velocity;
+    std::vector<double>         pressure;
   };
 
+  constexpr double density = 1000., gravity = 9.81, time_step = 1e-3;
 
-
-  /// One step of water at rest in a tank with an open top: v_n = 0 and p_n
-  /// either hydrostatic or zero. Returns max |v| and max |p - rho g (1 - y)|
-  /// / (rho g) at the vertices.
-  std::pair<double, double>
-  still_water_errors(const Discretisation  discretisation,
-                     const StillWaterCase &still_water)
+  double
+  hydrostatic_pressure(const Point<dim> &x)
   {
-    const double density = 1000., gravity = 9.81, viscosity = 1e-3;
+    return density * gravity * (1. - x[1]);
+  }
+
+
+
+  /// One step dt from v_n = 0 and p_n hydrostatic or zero. Walls (no-slip)
+  /// on the bottom and the sides, traction-free top.
+  StillWater
+  still_water_step(const Discretisation discretisation,
+                   const double         bulk_modulus,
+                   const bool           hydrostatic_start)
+  {
+    const double viscosity = 1e-3;
 
     Triangulation<dim> triangulation;
     GridGenerator::subdivided_hyper_cube_with_simplices(triangulation, 8);
@@ -359,8 +373,8 @@ namespace
       std::vector<double>{0., -density * gravity});
     FlowProblem<dim> problem;
     problem.density          = density;
-    problem.bulk_modulus     = still_water.bulk_modulus;
-    problem.time_step        = 1e-3;
+    problem.bulk_modulus     = bulk_modulus;
+    problem.time_step        = time_step;
     problem.body_force       = &weight;
     problem.make_constraints = [&](const DoFHandler<dim>     &dof_handler,
                                    AffineConstraints<double> &constraints) {
@@ -374,38 +388,63 @@ namespace
     };
     solver.setup(triangulation, problem);
 
-    const auto &vertices = triangulation.get_vertices();
-    const auto  hydrostatic_pressure = [&](const unsigned int v) {
-      return density * gravity * (1. - vertices[v][1]);
-    };
-    std::vector<Tensor<1, dim>> vertex_velocity(vertices.size());
-    std::vector<double>         vertex_pressure(vertices.size(), 0.);
-    if (still_water.hydrostatic_previous_pressure)
-      for (unsigned int v = 0; v < vertices.size(); ++v)
-        vertex_pressure[v] = hydrostatic_pressure(v);
-    solver.set_previous_state(vertex_velocity, vertex_pressure);
+    StillWater state;
+    state.vertices = triangulation.get_vertices();
+    state.velocity.resize(state.vertices.size());
+    state.pressure.resize(state.vertices.size(), 0.);
+    if (hydrostatic_start)
+      for (unsigned int v = 0; v < state.vertices.size(); ++v)
+        state.pressure[v] = hydrostatic_pressure(state.vertices[v]);
+    solver.set_previous_state(state.velocity, state.pressure);
 
     const FlowSolveReport report = solver.solve();
     if (!report.converged)
       deallog << "solve failed: " << report.failure << std::endl;
-
-    solver.extract_vertex_values(vertex_velocity, vertex_pressure);
-    double max_velocity = 0., max_pressure_error = 0.;
-    for (unsigned int v = 0; v < vertices.size(); ++v)
-      {
-        max_velocity = std::max(max_velocity, vertex_velocity[v].norm());
-        max_pressure_error =
-          std::max(max_pressure_error,
-                   std::abs(vertex_pressure[v] - hydrostatic_pressure(v)));
-      }
+    solver.extract_vertex_values(state.velocity, state.pressure);
 
     Vector<float> cell_strain_rate, cell_viscosity;
     solver.cell_strain_rate_and_viscosity(cell_strain_rate, cell_viscosity);
     if (std::abs(cell_viscosity.linfty_norm() - viscosity) > 1e-6 * viscosity)
       deallog << "wrong cell viscosity " << cell_viscosity.linfty_norm()
               << std::endl;
+    return state;
+  }
 
-    return {max_velocity, max_pressure_error / (density * gravity)};
+
+
+  double
+  max_velocity(const StillWater &state)
+  {
+    double max = 0.;
+    for (const auto &v : state.velocity)
+      max = std::max(max, v.norm());
+    return max;
+  }
+
+
+
+  /// max |p - rho g (1 - y)| / (rho g) over the vertices.
+  double
+  max_hydrostatic_error(const StillWater &state)
+  {
+    double max = 0.;
+    for (unsigned int v = 0; v < state.vertices.size(); ++v)
+      max = std::max(max,
+                     std::abs(state.pressure[v] -
+                              hydrostatic_pressure(state.vertices[v])));
+    return max / (density * gravity);
+  }
+
+
+
+  unsigned int
+  vertex_at(const StillWater &state, const Point<dim> &x)
+  {
+    for (unsigned int v = 0; v < state.vertices.size(); ++v)
+      if (state.vertices[v].distance(x) < 1e-12)
+        return v;
+    AssertThrow(false, ExcMessage("no vertex there"));
+    return 0;
   }
 
 
@@ -414,34 +453,56 @@ namespace
   still_water(const Discretisation discretisation)
   {
     deallog << name(discretisation)
-            << ", water at rest: one step dt = 1e-3 from v_n = 0" << std::endl;
+            << ", water in an open tank: one step dt = 1e-3 from v_n = 0"
+            << std::endl;
 
-    const double infinity = std::numeric_limits<double>::infinity();
-    const StillWaterCase exact_cases[] = {
-      {"kappa = 2.2e9, p_n hydrostatic", 2.2e9, true},
-      {"kappa = inf,   p_n = 0        ", infinity, false}};
-    for (const StillWaterCase &c : exact_cases)
+    // Hydrostatic p_n, or an incompressible fluid: the still state is an
+    // exact discrete solution (PSPG includes f in its residual).
+    for (const bool compressible : {true, false})
       {
-        const auto [max_velocity, pressure_error] =
-          still_water_errors(discretisation, c);
-        deallog << c.description << ": max |v| < 1e-10 m/s: "
-                << PFEMTests::check(max_velocity < 1e-10)
-                << ", max |p - rho g (1-y)|/(rho g) < 1e-10: "
-                << PFEMTests::check(pressure_error < 1e-10) << std::endl;
+        const StillWater state =
+          compressible ?
+            still_water_step(discretisation, 2.2e9, true) :
+            still_water_step(discretisation,
+                             std::numeric_limits<double>::infinity(),
+                             false);
+        deallog << (compressible ? "kappa = 2.2e9, p_n hydrostatic" :
+                                   "kappa = inf,   p_n = 0        ")
+                << ": max |v| < 1e-12 m/s: "
+                << PFEMTests::check(max_velocity(state) < 1e-12)
+                << ", max |p - rho g (1-y)| < 1e-12 rho g: "
+                << PFEMTests::check(max_hydrostatic_error(state) < 1e-12)
+                << std::endl;
       }
 
-    // From p_n = 0 the weight compresses the water during the step: not a
-    // discrete equilibrium. Still, |v| is bounded by the speed at which the
-    // whole column would shrink, H rho g H / (kappa dt) = 4.5e-3 m/s.
-    const auto [max_velocity, pressure_error] =
-      still_water_errors(discretisation,
-                         {"kappa = 2.2e9, p_n = 0", 2.2e9, false});
-    deallog << "kappa = 2.2e9, p_n = 0        : max |v| = " << std::scientific
-            << std::setprecision(2) << max_velocity
-            << " m/s, max |p - rho g (1-y)|/(rho g) = " << pressure_error
-            << std::defaultfloat << std::setprecision(6) << ", |v| < 4.5e-3: "
-            << PFEMTests::check(max_velocity < 4.5e-3) << std::endl
+    // From p_n = 0 the weight compresses the water during the step. Away
+    // from the side walls this is the 1D problem p'' = k^2 p, k^2 =
+    // rho/(kappa dt^2), p(1) = 0, p'(0) = -rho g:
+    //   p(0) = rho g tanh(k)/k,  v_y(1) = -g dt (1 - 1/cosh(k)).
+    // (With free-slip sides both discretisations converge to these values;
+    // with no-slip walls the largest |v| sits next to the top corners.)
+    const double     k = std::sqrt(density / (2.2e9 * time_step * time_step));
+    const double     p_1d  = density * gravity * std::tanh(k) / k;
+    const double     v_1d  = -gravity * time_step * (1. - 1. / std::cosh(k));
+    const StillWater state = still_water_step(discretisation, 2.2e9, false);
+    const double     v_top =
+      state.velocity[vertex_at(state, Point<dim>(0.5, 1.))][1];
+    const double p_bottom =
+      state.pressure[vertex_at(state, Point<dim>(0.5, 0.))];
+    deallog << std::scientific << std::setprecision(2)
+            << "kappa = 2.2e9, p_n = 0        : max |v| = "
+            << max_velocity(state) << " m/s, max |p - rho g (1-y)|/(rho g) = "
+            << max_hydrostatic_error(state) << std::endl
+            << "  v_y(0.5, 1) = " << v_top << " m/s (1D: " << v_1d
+            << "), p(0.5, 0) = " << p_bottom << " Pa (1D: " << p_1d << ")"
             << std::endl;
+    deallog << "  v_y(0.5, 1) within 5% of 1D: "
+            << PFEMTests::check(std::abs(v_top / v_1d - 1.) < 0.05)
+            << ", p(0.5, 0) within 1% of 1D: "
+            << PFEMTests::check(std::abs(p_bottom / p_1d - 1.) < 0.01)
+            << std::endl
+            << std::endl;
+    deallog << std::defaultfloat << std::setprecision(6);
   }
 } // namespace
 

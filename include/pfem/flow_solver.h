@@ -143,12 +143,45 @@ namespace PFEM
     double
     stabilisation_parameter(
       const typename DoFHandler<dim>::active_cell_iterator &cell,
-      const double                                          mean_viscosity) const;
+      const double mean_viscosity) const;
 
     /// The cell matrix and right-hand side of the cell fe_values is on.
     void
     assemble_cell_system(
       const typename DoFHandler<dim>::active_cell_iterator &cell);
+
+    /// f + rho/dt v_n and p_n at the quadrature points.
+    void
+    evaluate_explicit_terms();
+
+    /// Base shape function values and gradients at quadrature point q.
+    void
+    load_shape_functions(const unsigned int q);
+
+    /// Viscous and PSPG pressure-Laplacian terms, with the given weights
+    /// (viscosity resp. tau, times the integration weight).
+    void
+    add_gradient_terms(const double viscosity_weight,
+                       const double stabilisation_weight);
+
+    /// All terms of a P1-P1 cell, from integrated weights.
+    void
+    add_linear_element_terms(const double viscosity_integral,
+                             const double measure,
+                             const double tau);
+
+    /// Terms with shape function values at quadrature point q: mass,
+    /// divergence, PSPG inertia coupling, compressibility, right-hand side.
+    void
+    add_value_terms(const unsigned int q, const double dx, const double tau);
+
+    /// Add the cell matrix and right-hand side to the system.
+    void
+    add_cell_to_system();
+
+    /// Symmetric diagonal scaling of the system before the solve.
+    void
+    equilibrate_system();
 
     /// ||v_new - v_old|| / ||v_new|| over the velocity DoFs.
     double
@@ -182,6 +215,9 @@ namespace PFEM
 
     std::vector<bool> is_velocity_dof;
 
+    /// The diagonal scaling of the last linear solve.
+    TrilinosWrappers::MPI::Vector dof_scaling;
+
     /// Created once per setup; the update flags depend on the problem.
     std::unique_ptr<FEValues<dim>> fe_values;
 
@@ -189,17 +225,28 @@ namespace PFEM
     struct CellScratch
     {
       std::vector<types::global_dof_index> dof_indices;
+      std::vector<int>                     column_indices;
       std::vector<unsigned int>            dof_component;
-      std::vector<double>                  viscosity;
-      std::vector<double>                  phi;
-      std::vector<Tensor<1, dim>>          grad_phi;
-      std::vector<Tensor<1, dim>>          explicit_force;
-      std::vector<double>                  previous_pressure;
-      std::vector<Vector<double>>          body_force_values;
-      Vector<double>                       local_solution;
-      Vector<double>                       local_previous_solution;
-      FullMatrix<double>                   matrix;
-      Vector<double>                       rhs;
+
+      /// Cell DoF of velocity component c and base function a at
+      /// [c * n_velocity_functions + a]; of pressure base function b at [b].
+      std::vector<unsigned int> velocity_dof;
+      std::vector<unsigned int> pressure_dof;
+
+      /// Base shape functions at one quadrature point.
+      std::vector<double>         velocity_phi;
+      std::vector<Tensor<1, dim>> velocity_grad;
+      std::vector<double>         pressure_phi;
+      std::vector<Tensor<1, dim>> pressure_grad;
+
+      std::vector<double>         viscosity;
+      std::vector<Tensor<1, dim>> explicit_force;
+      std::vector<double>         previous_pressure;
+      std::vector<Vector<double>> body_force_values;
+      Vector<double>              local_solution;
+      Vector<double>              local_previous_solution;
+      FullMatrix<double>          matrix;
+      Vector<double>              rhs;
     } scratch;
   };
 } // namespace PFEM
