@@ -11,7 +11,7 @@ export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 for ref in tests/*.output; do
   name=$(basename "$ref" .output)
   echo "$name" | grep -qE "$regex" || continue
-  rm -rf "$build_dir/tests/$name.release"
+  rm -rf "$build_dir/tests/$name.release"; mkdir -p "$build_dir/tests/$name.release"
   (cd "$build_dir" && ctest -R "^tests/$name.release$" > /dev/null) || true
   produced="$build_dir/tests/$name.release/output"
   [ -f "$produced" ] || produced="$build_dir/tests/$name.release/failing_output"

@@ -49,7 +49,7 @@ def main():
     run_dir = args.run_dir
     if run_dir is None:
         run_dir = os.path.join(ROOT, "output", "dam_break")
-        subprocess.run([os.path.join(args.build, "step-pfem"), args.prm], check=True,
+        subprocess.run([os.path.join(os.path.abspath(args.build), "step-pfem"), args.prm], check=True, cwd=ROOT,
                        stdout=subprocess.DEVNULL)
     front = read_front(run_dir)
     scale = math.sqrt(2 * G / A)

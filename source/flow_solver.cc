@@ -769,6 +769,18 @@ namespace PFEM
 
 
   template <int dim>
+  std::optional<TimerOutput::Scope>
+  FlowSolver<dim>::timer_scope(const std::string &section)
+  {
+    std::optional<TimerOutput::Scope> scope;
+    if (timer != nullptr)
+      scope.emplace(*timer, section);
+    return scope;
+  }
+
+
+
+  template <int dim>
   FlowSolveReport
   FlowSolver<dim>::solve()
   {
@@ -783,6 +795,7 @@ namespace PFEM
         report.nonlinear_iterations = k;
         try
           {
+            const auto scope = timer_scope("3b assembly");
             assemble_system();
           }
         catch (const NumericalFailure &failure)
@@ -802,6 +815,7 @@ namespace PFEM
           }
         try
           {
+            const auto scope = timer_scope("3c linear solve");
             report.linear_iterations += solve_linear_system();
           }
         catch (const SolverControl::NoConvergence &failure)

@@ -44,6 +44,55 @@ namespace PFEM
         folded.pop_back();
       return folded;
     }
+
+    std::string
+    trim(const std::string &text)
+    {
+      const auto first = text.find_first_not_of(" \t");
+      const auto last  = text.find_last_not_of(" \t");
+      return first == std::string::npos ? "" : text.substr(first, last - first + 1);
+    }
+
+    /// Parse "name <= number; abs(name) >= number; ...".
+    std::vector<Parameters::Bound>
+    parse_bounds(const std::string &text)
+    {
+      std::vector<Parameters::Bound> bounds;
+      std::istringstream             items(text);
+      std::string                    item;
+      while (std::getline(items, item, ';'))
+        {
+          if (trim(item).empty())
+            continue;
+          const auto at_most  = item.find("<=");
+          const auto at_least = item.find(">=");
+          const auto op       = std::min(at_most, at_least);
+          Parameters::Bound bound;
+          bound.name    = trim(item.substr(0, op));
+          bound.at_most = (op == at_most);
+          bound.absolute =
+            bound.name.size() > 5 && bound.name.rfind("abs(", 0) == 0 && bound.name.back() == ')';
+          if (bound.absolute)
+            bound.name = trim(bound.name.substr(4, bound.name.size() - 5));
+          std::size_t used = 0;
+          try
+            {
+              const std::string number = trim(item.substr(op + 2));
+              bound.limit              = std::stod(number, &used);
+              if (used != number.size())
+                throw std::invalid_argument(number);
+            }
+          catch (const std::exception &)
+            {
+              used = 0;
+            }
+          if (op == std::string::npos || bound.name.empty() || used == 0)
+            throw InputError("Checks/Bounds: cannot read '" + trim(item) +
+                             "'; allowed: 'name <= number' or 'abs(name) >= number'");
+          bounds.push_back(bound);
+        }
+      return bounds;
+    }
   } // namespace
 
 
@@ -219,6 +268,18 @@ namespace PFEM
     }
     prm.leave_subsection();
 
+    prm.enter_subsection("Checks");
+    {
+      prm.declare_entry("Bounds",
+                        "",
+                        Patterns::Anything(),
+                        "Conditions on summary values, separated by ';', "
+                        "e.g. 'abs(area_change_rel) <= 0.01; front_x_m >= "
+                        "0.07'. Each is printed with yes/NO at the end of the "
+                        "run; if one fails, the exit code is 4.");
+    }
+    prm.leave_subsection();
+
     prm.enter_subsection("Output");
     {
       prm.declare_entry("Directory",
@@ -301,6 +362,10 @@ namespace PFEM
     solver.linear_tolerance      = prm.get_double("Linear tolerance");
     solver.max_linear_iterations = prm.get_integer("Maximum linear iterations");
     solver.ilu_fill              = prm.get_integer("ILU fill");
+    prm.leave_subsection();
+
+    prm.enter_subsection("Checks");
+    checks = parse_bounds(prm.get("Bounds"));
     prm.leave_subsection();
 
     prm.enter_subsection("Output");

@@ -28,6 +28,7 @@
 #include <pfem/rheology.h>
 #include <pfem/scene.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -36,6 +37,37 @@
 
 namespace PFEM
 {
+  // @sect3{Checks}
+  //
+  // A scene may state conditions on its results (Checks/Bounds). They are
+  // printed at the end, so that a test's output shows what was asserted.
+  bool
+  print_checks(const std::vector<Parameters::Bound>                   &checks,
+               const std::vector<std::pair<std::string, std::string>> &rows)
+  {
+    bool all_passed = true;
+    for (const auto &check : checks)
+      {
+        const auto row = std::find_if(rows.begin(), rows.end(), [&](const auto &r) {
+          return r.first == check.name;
+        });
+        bool passed = false;
+        if (row != rows.end())
+          {
+            const double value = check.absolute ? std::abs(std::stod(row->second)) :
+                                                  std::stod(row->second);
+            passed = check.at_most ? (value <= check.limit) : (value >= check.limit);
+          }
+        std::cout << "check " << (check.absolute ? "abs(" + check.name + ")" : check.name)
+                  << (check.at_most ? " <= " : " >= ") << check.limit << ": "
+                  << (row == rows.end() ? "NO (no such summary value)" : passed ? "yes" : "NO")
+                  << std::endl;
+        all_passed = all_passed && passed;
+      }
+    return all_passed;
+  }
+
+
   // @sect3{The PFEMProblem class}
   //
   // The class holds the particles (the only state that survives a step), the
@@ -46,7 +78,8 @@ namespace PFEM
   public:
     explicit PFEMProblem(const Parameters &parameters);
 
-    void
+    /// Runs the scene; returns false if a check of Checks/Bounds failed.
+    bool
     run();
 
   private:
@@ -82,7 +115,7 @@ namespace PFEM
     write_vtu();
     void
     print_progress(const FlowSolveReport &report) const;
-    void
+    bool
     write_final_summary();
 
     const Parameters               &parameters;
@@ -127,7 +160,9 @@ namespace PFEM
     , rheology(create_rheology(parameters.material))
     , flow_solver(parameters.solver, *rheology)
     , timer(MPI_COMM_SELF, std::cout, TimerOutput::never, TimerOutput::wall_times)
-  {}
+  {
+    flow_solver.set_timer(timer);
+  }
 
 
   // @sect3{Steps 1 and 2: alpha shape and mesh}
@@ -223,11 +258,7 @@ namespace PFEM
       flow_solver.set_previous_state(vertex_velocity, vertex_pressure);
     }
 
-    FlowSolveReport report;
-    {
-      TimerOutput::Scope t(timer, "3b assembly + solve");
-      report = flow_solver.solve();
-    }
+    const FlowSolveReport report = flow_solver.solve();
     if (report.converged)
       flow_solver.extract_vertex_values(vertex_velocity, vertex_pressure);
     return report;
@@ -272,6 +303,7 @@ namespace PFEM
   void
   PFEMProblem::move_particles(const double dt)
   {
+    TimerOutput::Scope t(timer, "4a particle update");
     for (unsigned int i = 0; i < particles.size(); ++i)
       {
         if (particles.is_wall(i))
@@ -303,7 +335,7 @@ namespace PFEM
   void
   PFEMProblem::update_particle_distribution()
   {
-    TimerOutput::Scope t(timer, "4 particle insertion/removal");
+    TimerOutput::Scope t(timer, "4b particle insertion/removal");
     const double       r_remove = parameters.remeshing.removal_distance * h;
     const double       r_insert = parameters.remeshing.insertion_radius * h;
     const unsigned int n_old    = particles.size();
@@ -503,7 +535,7 @@ namespace PFEM
   }
 
 
-  void
+  bool
   PFEMProblem::write_final_summary()
   {
     const double wall_time =
@@ -538,6 +570,8 @@ namespace PFEM
     for (const auto &[name, value] : rows)
       std::cout << "  " << name << " = " << value << std::endl;
 
+    const bool checks_passed = print_checks(parameters.checks, rows);
+
     rows.emplace_back("wall_time_s", number(wall_time));
     write_summary(parameters.output.directory + "/summary.csv", rows);
 
@@ -550,6 +584,7 @@ namespace PFEM
         timing.emplace_back("total", number(wall_time));
         write_summary(parameters.output.directory + "/timing.csv", timing);
       }
+    return checks_passed;
   }
 
 
@@ -559,7 +594,7 @@ namespace PFEM
   // repairs the particle distribution and remeshes for the next step. If the
   // nonlinear solve fails or the step would invert an element, the step is
   // halved and retried (or the run stops, as the parameters say).
-  void
+  bool
   PFEMProblem::run()
   {
     start_time = std::chrono::steady_clock::now();
@@ -635,7 +670,7 @@ namespace PFEM
             step % parameters.output.print_interval == 0)
           print_progress(report);
       }
-    write_final_summary();
+    return write_final_summary();
   }
 } // namespace PFEM
 
@@ -657,7 +692,11 @@ main(int argc, char **argv)
     {
       const PFEM::Parameters parameters = PFEM::read_parameters(argv[1]);
       PFEM::PFEMProblem      problem(parameters);
-      problem.run();
+      if (!problem.run())
+        {
+          std::cerr << "step-pfem: a check of Checks/Bounds failed" << std::endl;
+          return 4;
+        }
     }
   catch (const PFEM::InputError &e)
     {

@@ -9,7 +9,7 @@ deal_ii_pickup_tests()
 # a non-zero exit code (the messages themselves are checked by bad_input.cc).
 function(pfem_expect_failure name pattern)
   add_test(NAME ${name}
-    COMMAND sh -c "! \"$0\" \"$@\" 2>stderr.txt && grep -q \"${pattern}\" stderr.txt && test $(wc -l < stderr.txt) -eq 1"
+    COMMAND sh -c "! \"$0\" \"$@\" 2>${name}.stderr && grep -qF \"${pattern}\" ${name}.stderr && test $(wc -l < ${name}.stderr) -eq 1"
             $<TARGET_FILE:step-pfem> ${ARGN}
     WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 endfunction()
@@ -18,3 +18,6 @@ pfem_expect_failure(step_pfem_missing_file "cannot open parameter file"
 pfem_expect_failure(step_pfem_zero_alpha "Remeshing/Alpha = 0"
   ${CMAKE_CURRENT_SOURCE_DIR}/data/zero_alpha.prm)
 pfem_expect_failure(step_pfem_no_arguments "usage: step-pfem")
+pfem_expect_failure(step_pfem_failure_stops
+  "numerical failure: step 1 at t = 0 s, dt = 0.04 s: an element would invert; stopping"
+  ${CMAKE_CURRENT_SOURCE_DIR}/data/step_cut_stop.prm)

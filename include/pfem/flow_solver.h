@@ -3,6 +3,7 @@
 
 #include <deal.II/base/function.h>
 #include <deal.II/base/quadrature_lib.h>
+#include <deal.II/base/timer.h>
 
 #include <deal.II/dofs/dof_handler.h>
 
@@ -22,6 +23,7 @@
 #include <pfem/rheology.h>
 
 #include <functional>
+#include <optional>
 #include <memory>
 
 namespace PFEM
@@ -79,6 +81,13 @@ namespace PFEM
     setup(const Triangulation<dim> &triangulation,
           const FlowProblem<dim>   &problem);
 
+    /// Time assembly and linear solves in sections of this timer.
+    void
+    set_timer(TimerOutput &timer_output)
+    {
+      timer = &timer_output;
+    }
+
     /**
      * Set v_n and p_n from values at the mesh vertices (indexed as the
      * triangulation's vertices). Taylor-Hood edge values are the mean of the
@@ -125,6 +134,12 @@ namespace PFEM
     }
 
   private:
+    /// A scope of `timer` for this section, or nothing without a timer.
+    std::optional<TimerOutput::Scope>
+    timer_scope(const std::string &section);
+
+    TimerOutput *timer = nullptr;
+
     void
     assemble_system();
 

@@ -5,6 +5,7 @@
 
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace PFEM
 {
@@ -114,6 +115,16 @@ namespace PFEM
       unsigned int print_interval;
       bool         timing;       ///< write timing.csv with wall times per phase
     } output;
+
+    /// A condition on a summary value, checked at the end of the run.
+    struct Bound
+    {
+      std::string name;     ///< a summary.csv name, e.g. area_change_rel
+      bool        absolute; ///< compare |value| (written abs(name))
+      bool        at_most;  ///< <= (true) or >= (false)
+      double      limit;
+    };
+    std::vector<Bound> checks;
 
     /// Declare every entry with its default, pattern and documentation.
     static void declare(ParameterHandler &prm);
