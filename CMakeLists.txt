@@ -24,7 +24,10 @@ project(pfem_granular CXX)
 file(GLOB PFEM_LIBRARY_SOURCES ${CMAKE_SOURCE_DIR}/source/*.cc)
 list(REMOVE_ITEM PFEM_LIBRARY_SOURCES ${CMAKE_SOURCE_DIR}/source/step-pfem.cc)
 
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+
 add_library(pfem SHARED ${PFEM_LIBRARY_SOURCES})
+target_link_libraries(pfem Eigen3::Eigen)
 target_include_directories(pfem PUBLIC ${CMAKE_SOURCE_DIR}/include)
 target_compile_options(pfem PRIVATE -Wall -Wextra)
 deal_ii_setup_target(pfem)

@@ -13,6 +13,10 @@
 
 #include <pfem/flow_solver.h>
 
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseLU>
+#include <Epetra_CrsMatrix.h>
+
 #include <Epetra_CrsMatrix.h>
 #include <Epetra_Vector.h>
 
@@ -137,6 +141,7 @@ namespace PFEM
     const unsigned int n_q = quadrature.size();
     scratch.viscosity.resize(n_q);
     scratch.explicit_force.resize(n_q);
+    scratch.pspg_force.resize(n_q);
     scratch.previous_pressure.resize(n_q);
     scratch.body_force_values.resize(n_q, Vector<double>(dim));
     scratch.local_solution.reinit(n);
@@ -154,6 +159,8 @@ namespace PFEM
                          const FlowProblem<dim>   &flow_problem)
   {
     problem = flow_problem;
+    if (eigen)
+      eigen->pattern_analyzed = false;
 
     const bool transient = problem.time_step > 0.;
     inertia_coefficient  = transient ? problem.density / problem.time_step : 0.;
@@ -347,6 +354,7 @@ namespace PFEM
         Tensor<1, dim> &force = scratch.explicit_force[q];
         for (unsigned int c = 0; c < dim; ++c)
           force[c] = problem.body_force ? scratch.body_force_values[q][c] : 0.;
+        scratch.pspg_force[q]        = force;
         scratch.previous_pressure[q] = 0.;
         if (inertia_coefficient == 0. && compressibility_coefficient == 0.)
           continue;
@@ -359,6 +367,9 @@ namespace PFEM
             else
               scratch.previous_pressure[q] += value;
           }
+        // The PSPG residual includes rho/dt (v - v_n) only if asked to.
+        if (parameters.pspg_inertia_residual)
+          scratch.pspg_force[q] = force;
       }
   }
 
@@ -443,8 +454,10 @@ namespace PFEM
     const auto           &Np              = scratch.pressure_phi;
     const auto           &Gp              = scratch.pressure_grad;
     const double          inertia         = inertia_coefficient * dx;
+    const double          pspg_inertia    = pspg_inertia_coefficient() * dx;
     const double          compressibility = compressibility_coefficient * dx;
     const Tensor<1, dim> &force           = scratch.explicit_force[q];
+    const Tensor<1, dim> &pspg_force      = scratch.pspg_force[q];
 
     for (unsigned int a = 0; a < n_v; ++a)
       {
@@ -464,7 +477,7 @@ namespace PFEM
               const double divergence = Np[b] * Gv[a][c] * dx;
               matrix(u[c * n_v + a], p[b]) -= divergence;
               matrix(p[b], u[c * n_v + a]) -=
-                divergence + tau * inertia * Nv[a] * Gp[b][c];
+                divergence + tau * pspg_inertia * Nv[a] * Gp[b][c];
             }
 
         for (unsigned int c = 0; c < dim; ++c)
@@ -478,7 +491,7 @@ namespace PFEM
           for (unsigned int b = 0; b < n_p; ++b)
             matrix(p[a], p[b]) -= compressibility * Np[a] * Np[b];
         rhs(p[a]) -= compressibility * scratch.previous_pressure[q] * Np[a] +
-                     tau * (force * Gp[a]) * dx;
+                     tau * (pspg_force * Gp[a]) * dx;
       }
   }
 
@@ -541,12 +554,12 @@ namespace PFEM
     double         mean[n]                     = {};
     double         previous_pressure_moment[n] = {};
     Tensor<1, dim> force_moment[n];
-    Tensor<1, dim> force_integral;
+    Tensor<1, dim> pspg_force_integral;
     for (unsigned int q = 0; q < values.n_quadrature_points; ++q)
       {
         const double          dx    = values.JxW(q);
         const Tensor<1, dim> &force = scratch.explicit_force[q];
-        force_integral += dx * force;
+        pspg_force_integral += dx * scratch.pspg_force[q];
         for (unsigned int a = 0; a < n; ++a)
           {
             const double phi_a = values.shape_value(scratch.pressure_dof[a], q);
@@ -569,6 +582,7 @@ namespace PFEM
     const auto         &p               = scratch.pressure_dof;
     const auto         &G               = scratch.velocity_grad;
     const double        inertia         = inertia_coefficient;
+    const double        pspg_inertia    = pspg_inertia_coefficient();
     const double        compressibility = compressibility_coefficient;
     for (unsigned int a = 0; a < n; ++a)
       {
@@ -580,14 +594,14 @@ namespace PFEM
                 matrix(u[c * n + a], u[c * n + b]) += inertia * mass[a][b];
                 matrix(u[c * n + a], p[b]) -= mean[b] * G[a][c];
                 matrix(p[b], u[c * n + a]) -=
-                  mean[b] * G[a][c] + tau * inertia * mean[a] * G[b][c];
+                  mean[b] * G[a][c] + tau * pspg_inertia * mean[a] * G[b][c];
               }
             matrix(p[a], p[b]) -= compressibility * mass[a][b];
           }
         for (unsigned int c = 0; c < dim; ++c)
           rhs(u[c * n + a]) += force_moment[a][c];
         rhs(p[a]) -= compressibility * previous_pressure_moment[a] +
-                     tau * (force_integral * G[a]);
+                     tau * (pspg_force_integral * G[a]);
       }
   }
 
@@ -701,6 +715,96 @@ namespace PFEM
 
 
 
+  // Eigen's sparse direct solvers on a copy of the (serial) Epetra matrix.
+  // The symbolic analysis is kept across the Picard iterations of a mesh.
+  template <int dim>
+  struct FlowSolver<dim>::EigenSolvers
+  {
+    using ColumnMatrix = Eigen::SparseMatrix<double, Eigen::ColMajor, int>;
+    using RowMatrix    = Eigen::SparseMatrix<double, Eigen::RowMajor, int>;
+
+    Eigen::SimplicialLDLT<ColumnMatrix, Eigen::Lower, Eigen::AMDOrdering<int>> ldlt;
+    Eigen::SparseLU<ColumnMatrix, Eigen::COLAMDOrdering<int>>                  lu;
+    bool pattern_analyzed = false;
+
+    std::vector<int>    row_start, column;
+    std::vector<double> value;
+  };
+
+
+
+  template <int dim>
+  FlowSolver<dim>::~FlowSolver() = default;
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::solve_with_eigen()
+  {
+    if (!eigen)
+      eigen = std::make_unique<EigenSolvers>();
+    EigenSolvers &e = *eigen;
+
+    // Compressed rows of the matrix, sorted by column (serial: local
+    // indices are global indices).
+    const Epetra_CrsMatrix &matrix = system_matrix.trilinos_matrix();
+    const int               n      = matrix.NumMyRows();
+    e.row_start.assign(1, 0);
+    e.column.clear();
+    e.value.clear();
+    std::vector<std::pair<int, double>> row;
+    for (int r = 0; r < n; ++r)
+      {
+        int     length;
+        double *values;
+        int    *indices;
+        matrix.ExtractMyRowView(r, length, values, indices);
+        row.resize(length);
+        for (int k = 0; k < length; ++k)
+          row[k] = {indices[k], values[k]};
+        std::sort(row.begin(), row.end());
+        for (const auto &[c, v] : row)
+          {
+            e.column.push_back(c);
+            e.value.push_back(v);
+          }
+        e.row_start.push_back(e.column.size());
+      }
+    const Eigen::Map<const typename EigenSolvers::RowMatrix> rows(
+      n, n, e.value.size(), e.row_start.data(), e.column.data(), e.value.data());
+
+    const Eigen::Map<const Eigen::VectorXd> b(system_rhs.trilinos_vector()[0], n);
+    Eigen::Map<Eigen::VectorXd>             x(solution.trilinos_vector()[0], n);
+
+    if (parameters.direct_solver_package == "Eigen_LDLT")
+      {
+        // Symmetric: the rows are also the columns.
+        const typename EigenSolvers::ColumnMatrix columns = rows.transpose();
+        if (!e.pattern_analyzed)
+          e.ldlt.analyzePattern(columns);
+        e.ldlt.factorize(columns);
+        if (e.ldlt.info() != Eigen::Success)
+          throw NumericalFailure("Eigen LDLT factorisation failed (matrix not "
+                                 "quasi-definite?)");
+        x = e.ldlt.solve(b);
+      }
+    else
+      {
+        const typename EigenSolvers::ColumnMatrix columns = rows;
+        if (!e.pattern_analyzed)
+          e.lu.analyzePattern(columns);
+        e.lu.factorize(columns);
+        if (e.lu.info() != Eigen::Success)
+          throw NumericalFailure("Eigen SparseLU factorisation failed: " +
+                                 e.lu.lastErrorMessage());
+        x = e.lu.solve(b);
+      }
+    e.pattern_analyzed = true;
+  }
+
+
+
   template <int dim>
   unsigned int
   FlowSolver<dim>::solve_linear_system()
@@ -708,7 +812,10 @@ namespace PFEM
     equilibrate_system();
 
     unsigned int iterations = 0;
-    if (parameters.linear_solver == LinearSolverKind::direct)
+    if (parameters.linear_solver == LinearSolverKind::direct &&
+        parameters.direct_solver_package.rfind("Eigen_", 0) == 0)
+      solve_with_eigen();
+    else if (parameters.linear_solver == LinearSolverKind::direct)
       {
         SolverControl                  control(1,
                               0.,

@@ -235,6 +235,13 @@ namespace PFEM
                         "2",
                         Patterns::Double(0.),
                         "c_rho in tau = 1/(c_mu mu/h^2 + c_rho rho/dt).");
+      prm.declare_entry("PSPG inertia residual",
+                        "false",
+                        Patterns::Bool(),
+                        "Include rho (v - v_n)/dt in the PSPG residual. true: "
+                        "consistent (free fall is exact), non-symmetric "
+                        "matrix. false: symmetric quasi-definite matrix "
+                        "(allows Eigen_LDLT), still exact for hydrostatics.");
       prm.declare_entry("Nonlinear tolerance",
                         "1e-4",
                         Patterns::Double(0.),
@@ -250,9 +257,14 @@ namespace PFEM
                         "direct: sparse LU (Trilinos Amesos); iterative: "
                         "GMRES with an ILU preconditioner.");
       prm.declare_entry("Direct solver package",
-                        "Amesos_Klu",
-                        Patterns::Selection("Amesos_Klu|Amesos_Umfpack"),
-                        "Amesos package used by the direct solver.");
+                        "Eigen_LDLT",
+                        Patterns::Selection(
+                          "Amesos_Klu|Amesos_Mumps|Eigen_SparseLU|Eigen_LDLT"),
+                        "Sparse direct solver: Trilinos Amesos (KLU, MUMPS) "
+                        "or Eigen (supernodal LU; LDLT for symmetric "
+                        "quasi-definite systems, i.e. P1-P1 with PSPG inertia "
+                        "residual = false, or Taylor-Hood with finite bulk "
+                        "modulus).");
       prm.declare_entry("Linear tolerance",
                         "1e-10",
                         Patterns::Double(0.),
@@ -353,6 +365,7 @@ namespace PFEM
                               Discretisation::p1p1_pspg;
     solver.pspg_viscous_constant    = prm.get_double("PSPG viscous constant");
     solver.pspg_inertia_constant    = prm.get_double("PSPG inertia constant");
+    solver.pspg_inertia_residual    = prm.get_bool("PSPG inertia residual");
     solver.nonlinear_tolerance      = prm.get_double("Nonlinear tolerance");
     solver.max_nonlinear_iterations = prm.get_integer("Maximum nonlinear iterations");
     solver.linear_solver = (prm.get("Linear solver") == "iterative") ?
@@ -401,6 +414,10 @@ namespace PFEM
     require(solver.linear_tolerance > 0, "Flow solver/Linear tolerance", solver.linear_tolerance, "must be > 0");
     require(solver.pspg_viscous_constant > 0, "Flow solver/PSPG viscous constant", solver.pspg_viscous_constant, "must be > 0");
 
+    if (solver.direct_solver_package == "Eigen_LDLT" &&
+        solver.discretisation == Discretisation::p1p1_pspg && solver.pspg_inertia_residual)
+      throw InputError("Flow solver/Direct solver package = Eigen_LDLT needs a symmetric "
+                       "system: set Flow solver/PSPG inertia residual = false");
     require(scene.block_width >= h, "Scene/Block width", scene.block_width, "must be at least one particle spacing");
     require(scene.block_height >= h, "Scene/Block height", scene.block_height, "must be at least one particle spacing");
     require(scene.tank_width >= scene.block_width,

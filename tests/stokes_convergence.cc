@@ -46,6 +46,7 @@ namespace
     parameters.discretisation           = discretisation;
     parameters.pspg_viscous_constant    = 4.;
     parameters.pspg_inertia_constant    = 2.;
+    parameters.pspg_inertia_residual    = true;
     parameters.nonlinear_tolerance      = 1e-8;
     parameters.max_nonlinear_iterations = 20;
     parameters.linear_solver            = LinearSolverKind::direct;

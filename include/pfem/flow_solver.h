@@ -77,6 +77,8 @@ namespace PFEM
     FlowSolver(const Parameters::FlowSolver &parameters,
                const Rheology               &rheology);
 
+    ~FlowSolver();
+
     void
     setup(const Triangulation<dim> &triangulation,
           const FlowProblem<dim>   &problem);
@@ -139,6 +141,19 @@ namespace PFEM
     timer_scope(const std::string &section);
 
     TimerOutput *timer = nullptr;
+
+    /// Eigen's direct solvers (Direct solver package = Eigen_*).
+    struct EigenSolvers;
+    std::unique_ptr<EigenSolvers> eigen;
+    void
+    solve_with_eigen();
+
+    /// rho/dt if the PSPG residual includes the inertia term, else 0.
+    double
+    pspg_inertia_coefficient() const
+    {
+      return parameters.pspg_inertia_residual ? inertia_coefficient : 0.;
+    }
 
     void
     assemble_system();
@@ -256,6 +271,7 @@ namespace PFEM
 
       std::vector<double>         viscosity;
       std::vector<Tensor<1, dim>> explicit_force;
+      std::vector<Tensor<1, dim>> pspg_force; ///< forcing of the PSPG residual
       std::vector<double>         previous_pressure;
       std::vector<Vector<double>> body_force_values;
       Vector<double>              local_solution;

@@ -99,6 +99,7 @@ namespace PFEM
       Discretisation   discretisation;
       double           pspg_viscous_constant;
       double           pspg_inertia_constant;
+      bool             pspg_inertia_residual; ///< rho/dt (v - v_n) in R
       double           nonlinear_tolerance;
       unsigned int     max_nonlinear_iterations;
       LinearSolverKind linear_solver;
