@@ -9,6 +9,7 @@ Usage: contrib/benchmark.py [--build build] [--end-time 0.05] [--cases 39,77]
 """
 import argparse
 import csv
+import math
 import os
 import platform
 import re
@@ -38,17 +39,26 @@ def machine():
     return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
 
 
-def run_case(binary, n_across, end_time, workdir):
+# Solver configurations: the default, and the consistent PSPG with KLU.
+VARIANTS = {
+    "default (symmetric PSPG, Eigen LDLT)": "",
+    "consistent PSPG, Amesos KLU": "subsection Flow solver\n  set PSPG inertia residual = true\n"
+                                   "  set Direct solver package = Amesos_Klu\nend\n",
+}
+
+
+def run_case(binary, n_across, end_time, workdir, variant=""):
     h = A / n_across
-    outdir = os.path.join(workdir, f"dam_break_{n_across}")
-    prm = os.path.join(workdir, f"dam_break_{n_across}.prm")
+    tag = f"{n_across}_{abs(hash(variant))}"
+    outdir = os.path.join(workdir, f"dam_break_{tag}")
+    prm = os.path.join(workdir, f"dam_break_{tag}.prm")
     with open(prm, "w") as f:
         f.write(f"include {os.path.join(ROOT, 'prm', 'dam_break.prm')}\n"
                 f"subsection Remeshing\n  set Particle spacing = {h!r}\nend\n"
                 f"subsection Time stepping\n  set End time = {end_time}\nend\n"
                 f"subsection Output\n  set Directory = {outdir}\n"
                 f"  set VTU interval = 0\n  set Print interval = 0\n"
-                f"  set Timing = true\nend\n")
+                f"  set Timing = true\nend\n" + variant)
     env = dict(os.environ, DEAL_II_NUM_THREADS="1", OMP_NUM_THREADS="1")
     cmd = ["/usr/bin/time", "-v", binary, prm]
     result = subprocess.run(cmd, env=env, capture_output=True, text=True)
@@ -76,15 +86,18 @@ def main():
     rows = []
     phases = None
     with tempfile.TemporaryDirectory() as workdir:
-        for n in cases:
-            h, summary, timing, rss_kb = run_case(binary, n, args.end_time, workdir)
-            steps = int(summary["steps"])
-            if phases is None:
-                phases = sorted(k for k in timing if k != "total")
-            per_step = {k: 1e3 * float(v) / steps for k, v in timing.items()}
-            rows.append((n, h, summary, steps, per_step, rss_kb))
-            print(f"a/h = {n}: {summary['material_particles_final']} particles, "
-                  f"{steps} steps, {per_step['total']:.1f} ms/step", flush=True)
+        for label, variant in VARIANTS.items():
+            for n in cases:
+                h, summary, timing, rss_kb = run_case(binary, n, args.end_time, workdir,
+                                                      variant)
+                steps = int(summary["steps"])
+                if phases is None:
+                    phases = sorted(k for k in timing if k != "total")
+                per_step = {k: 1e3 * float(v) / steps for k, v in timing.items()}
+                rows.append((label, n, h, summary, steps, per_step, rss_kb))
+                print(f"{label}, a/h = {n}: {summary['material_particles_final']} "
+                      f"material particles, {steps} steps, {per_step['total']:.1f} ms/step",
+                      flush=True)
 
     lines = ["# Benchmarks", "",
              "Dam break (prm/dam_break.prm), one thread (`DEAL_II_NUM_THREADS=1`), "
@@ -93,19 +106,30 @@ def main():
              "Command: `contrib/benchmark.py" +
              (f" --end-time {args.end_time}" if args.end_time != 0.05 else "") + "`", "",
              "Milliseconds per time step (mean over the run), by phase:", ""]
-    header = ["a/h", "h [mm]", "particles", "cells", "steps", "Picard its"] + \
+    header = ["solver", "a/h", "h [mm]", "material particles", "mesh nodes", "cells",
+              "steps"] + \
              phases + ["total", "peak RSS [MB]"]
     lines.append("| " + " | ".join(header) + " |")
     lines.append("|" + "---|" * len(header))
-    for n, h, summary, steps, per_step, rss_kb in rows:
-        cells = summary["cells_final"]
-        values = [str(n), f"{1e3 * h:.3f}", summary["particles_final"], cells, str(steps),
-                  summary["nonlinear_iterations"]]
+    for label, n, h, summary, steps, per_step, rss_kb in rows:
+        values = [label, str(n), f"{1e3 * h:.3f}", summary["material_particles_final"],
+                  summary["mesh_nodes_final"], summary["cells_final"], str(steps)]
         values += [f"{per_step.get(p, 0.):.2f}" for p in phases]
         values += [f"{per_step['total']:.2f}", f"{rss_kb / 1024:.0f}"]
         lines.append("| " + " | ".join(values) + " |")
-    lines += ["", "Particles counts material and wall particles at the end of the run. "
-              "The total includes everything the program does (set-up, CSV output).", ""]
+    lines += ["", "Counts are at the end of the run; mesh nodes are the material and wall "
+              "particles in the mesh (3 DoFs each with P1-P1). One Picard iteration per "
+              "step (Newtonian). The total includes everything the program does "
+              "(scene set-up, measures, CSV output).", ""]
+    for label in VARIANTS:
+        sel = [r for r in rows if r[0] == label]
+        if len(sel) >= 2:
+            (_, _, _, s0, _, p0, _), (_, _, _, s1, _, p1, _) = sel[0], sel[-1]
+            exponent = math.log(p1["total"] / p0["total"]) / \
+                math.log(float(s1["mesh_nodes_final"]) / float(s0["mesh_nodes_final"]))
+            lines.append(f"- {label}: cost per step grows like N^{exponent:.2f} "
+                         "(N = mesh nodes, between the two sizes).")
+    lines.append("")
     with open(args.output, "w") as f:
         f.write("\n".join(lines))
     print(f"wrote {args.output}")

@@ -738,6 +738,48 @@ namespace PFEM
 
 
 
+  namespace
+  {
+    bool
+    rows_are_sorted(const int n, const int *row_start, const int *column)
+    {
+      for (int r = 0; r < n; ++r)
+        for (int k = row_start[r] + 1; k < row_start[r + 1]; ++k)
+          if (column[k - 1] >= column[k])
+            return false;
+      return true;
+    }
+
+    template <typename Storage>
+    void
+    copy_sorted_rows(const Epetra_CrsMatrix &matrix, Storage &e)
+    {
+      e.row_start.assign(1, 0);
+      e.column.clear();
+      e.value.clear();
+      std::vector<std::pair<int, double>> row;
+      for (int r = 0; r < matrix.NumMyRows(); ++r)
+        {
+          int     length;
+          double *values;
+          int    *indices;
+          matrix.ExtractMyRowView(r, length, values, indices);
+          row.resize(length);
+          for (int k = 0; k < length; ++k)
+            row[k] = {indices[k], values[k]};
+          std::sort(row.begin(), row.end());
+          for (const auto &[c, v] : row)
+            {
+              e.column.push_back(c);
+              e.value.push_back(v);
+            }
+          e.row_start.push_back(e.column.size());
+        }
+    }
+  } // namespace
+
+
+
   template <int dim>
   void
   FlowSolver<dim>::solve_with_eigen()
@@ -746,41 +788,33 @@ namespace PFEM
       eigen = std::make_unique<EigenSolvers>();
     EigenSolvers &e = *eigen;
 
-    // Compressed rows of the matrix, sorted by column (serial: local
-    // indices are global indices).
+    // The matrix in compressed rows, sorted by column (serial: local
+    // indices are global indices). Epetra's own arrays are used when its
+    // storage is contiguous and sorted, as after FillComplete().
     const Epetra_CrsMatrix &matrix = system_matrix.trilinos_matrix();
     const int               n      = matrix.NumMyRows();
-    e.row_start.assign(1, 0);
-    e.column.clear();
-    e.value.clear();
-    std::vector<std::pair<int, double>> row;
-    for (int r = 0; r < n; ++r)
+    int                    *row_start;
+    int                    *column;
+    double                 *value;
+    if (!(matrix.StorageOptimized() &&
+          matrix.ExtractCrsDataPointers(row_start, column, value) == 0 &&
+          rows_are_sorted(n, row_start, column)))
       {
-        int     length;
-        double *values;
-        int    *indices;
-        matrix.ExtractMyRowView(r, length, values, indices);
-        row.resize(length);
-        for (int k = 0; k < length; ++k)
-          row[k] = {indices[k], values[k]};
-        std::sort(row.begin(), row.end());
-        for (const auto &[c, v] : row)
-          {
-            e.column.push_back(c);
-            e.value.push_back(v);
-          }
-        e.row_start.push_back(e.column.size());
+        copy_sorted_rows(matrix, e);
+        row_start = e.row_start.data();
+        column    = e.column.data();
+        value     = e.value.data();
       }
-    const Eigen::Map<const typename EigenSolvers::RowMatrix> rows(
-      n, n, e.value.size(), e.row_start.data(), e.column.data(), e.value.data());
+    const int nnz = row_start[n];
 
     const Eigen::Map<const Eigen::VectorXd> b(system_rhs.trilinos_vector()[0], n);
     Eigen::Map<Eigen::VectorXd>             x(solution.trilinos_vector()[0], n);
 
     if (parameters.direct_solver_package == "Eigen_LDLT")
       {
-        // Symmetric: the rows are also the columns.
-        const typename EigenSolvers::ColumnMatrix columns = rows.transpose();
+        // Symmetric: the compressed rows are also the compressed columns.
+        const Eigen::Map<const typename EigenSolvers::ColumnMatrix> columns(
+          n, n, nnz, row_start, column, value);
         if (!e.pattern_analyzed)
           e.ldlt.analyzePattern(columns);
         e.ldlt.factorize(columns);
@@ -791,7 +825,8 @@ namespace PFEM
       }
     else
       {
-        const typename EigenSolvers::ColumnMatrix columns = rows;
+        const typename EigenSolvers::ColumnMatrix columns =
+          Eigen::Map<const typename EigenSolvers::RowMatrix>(n, n, nnz, row_start, column, value);
         if (!e.pattern_analyzed)
           e.lu.analyzePattern(columns);
         e.lu.factorize(columns);

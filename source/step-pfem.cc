@@ -555,6 +555,7 @@ namespace PFEM
       {"particles_final", std::to_string(particles.size())},
       {"material_particles_final", std::to_string(particles.n_material())},
       {"cells_final", std::to_string(mesh.triangulation.n_active_cells())},
+      {"mesh_nodes_final", std::to_string(mesh.triangulation.n_used_vertices())},
       {"particles_inserted", std::to_string(inserted)},
       {"particles_removed", std::to_string(removed)},
       {"area_initial_m2", number(initial_area)},
