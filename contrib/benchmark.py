@@ -1,4 +1,4 @@
-#!/usr/bin/env python3
+#!/usr/bin/python3
 """Time every phase of a PFEM step and write doc/benchmarks.md.
 
 Runs the dam break (prm/dam_break.prm) at about 3 000 and 12 000 water

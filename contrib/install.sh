@@ -5,7 +5,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 build_dir=${1:-build}
 
-packages="libdeal.ii-dev libcgal-dev libeigen3-dev numdiff cmake g++ make python3 time"
+packages="libdeal.ii-dev libcgal-dev libeigen3-dev numdiff cmake g++ make python3 python3-matplotlib time"
 missing=""
 for p in $packages; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"

@@ -1,4 +1,4 @@
-#!/usr/bin/env python3
+#!/usr/bin/python3
 """Compare the dam break's front position with Martin & Moyce (1952).
 
 Runs step-pfem on prm/dam_break.prm (or reads an existing run with --run-dir),

@@ -393,15 +393,27 @@ namespace PFEM
 
   // @sect3{Measures of the scene}
   //
-  // The front is the rightmost material particle that belongs to the mesh
-  // (isolated droplets ahead of it are ignored).
+  // The front is the rightmost material particle of the main body, the
+  // body with the most triangles: isolated particles and detached droplets
+  // ahead of it are ignored.
   double
   PFEMProblem::front_position() const
   {
+    if (alpha_shape.n_bodies == 0)
+      return 0.;
+    std::vector<unsigned int> triangles_per_body(alpha_shape.n_bodies, 0);
+    for (const unsigned int b : alpha_shape.body)
+      ++triangles_per_body[b];
+    const unsigned int main_body =
+      std::max_element(triangles_per_body.begin(), triangles_per_body.end()) -
+      triangles_per_body.begin();
+
     double front = 0.;
-    for (unsigned int i = 0; i < particles.size(); ++i)
-      if (!particles.is_wall(i) && alpha_shape.in_mesh[i])
-        front = std::max(front, particles.position[i][0]);
+    for (unsigned int t = 0; t < alpha_shape.triangles.size(); ++t)
+      if (alpha_shape.body[t] == main_body)
+        for (const unsigned int i : alpha_shape.triangles[t])
+          if (!particles.is_wall(i))
+            front = std::max(front, particles.position[i][0]);
     return front;
   }
 
@@ -684,9 +696,18 @@ int
 main(int argc, char **argv)
 {
   dealii::Utilities::MPI::MPI_InitFinalize mpi(argc, argv, 1);
+  const std::string usage = "usage: step-pfem scene.prm";
+  if (argc == 2 && (std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h"))
+    {
+      std::cout << usage << "\n\nRuns the PFEM scene described by the parameter file "
+                << "(see prm/ for examples and doc/intro.md for the method).\n"
+                << "Exit codes: 0 success, 1 bad input, 2 bad command line, "
+                << "3 numerical failure, 4 a check of Checks/Bounds failed." << std::endl;
+      return 0;
+    }
   if (argc != 2)
     {
-      std::cerr << "usage: step-pfem scene.prm" << std::endl;
+      std::cerr << usage << std::endl;
       return 2;
     }
   try

@@ -21,3 +21,5 @@ pfem_expect_failure(step_pfem_no_arguments "usage: step-pfem")
 pfem_expect_failure(step_pfem_failure_stops
   "numerical failure: step 1 at t = 0 s, dt = 0.04 s: an element would invert; stopping"
   ${CMAKE_CURRENT_SOURCE_DIR}/data/step_cut_stop.prm)
+add_test(NAME step_pfem_help COMMAND step-pfem --help)
+set_tests_properties(step_pfem_help PROPERTIES PASS_REGULAR_EXPRESSION "usage: step-pfem scene.prm")
