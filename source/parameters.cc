@@ -148,7 +148,8 @@ namespace PFEM
                         "pointing in -y [m/s^2].");
       prm.declare_entry("Rheology",
                         "newtonian",
-                        Patterns::Selection("newtonian"),
+                        Patterns::Selection("newtonian|flow formulation|"
+                                            "strain-rate dependent|mu(I)|bingham"),
                         "Constitutive law; its constants are in the "
                         "subsection of the same name.");
       prm.enter_subsection("Newtonian");
@@ -156,6 +157,74 @@ namespace PFEM
                         "1e-3",
                         Patterns::Double(0.),
                         "Dynamic viscosity mu [Pa s].");
+      prm.leave_subsection();
+
+      prm.enter_subsection("Flow formulation");
+      prm.declare_entry("Friction b1", "1.0", Patterns::Double(0.),
+                        "Drucker-Prager friction coefficient b1 in "
+                        "mu = (b2 + b1 p)/(3 eps_dot) [-].");
+      prm.declare_entry("Cohesion b2", "1e-6", Patterns::Double(0.),
+                        "Drucker-Prager cohesion b2 [Pa].");
+      prm.leave_subsection();
+
+      prm.enter_subsection("Strain-rate dependent");
+      prm.declare_entry("Lower friction", "1.13", Patterns::Double(0.),
+                        "mu_l: b1 as eps_dot -> 0 [-].");
+      prm.declare_entry("Upper friction", "1.017", Patterns::Double(0.),
+                        "mu_u: b1 as eps_dot -> infinity [-].");
+      prm.declare_entry("Characteristic strain rate", "25", Patterns::Double(0.),
+                        "eps_dot*: the rate at which b1 is halfway between "
+                        "mu_l and mu_u [1/s].");
+      prm.declare_entry("Cohesion b2", "1e-6", Patterns::Double(0.),
+                        "Cohesion b2 [Pa].");
+      prm.declare_entry("Dilatancy", "false", Patterns::Bool(),
+                        "Add beta(eps_s) = beta* (eps_s/eps_s*) exp(1 - "
+                        "eps_s/eps_s*) to b1, with eps_s the accumulated "
+                        "deviatoric shear strain of the particles.");
+      prm.declare_entry("Dilatancy peak", "0.1", Patterns::Double(0.),
+                        "beta*: the largest dilatancy contribution [-].");
+      prm.declare_entry("Dilatancy strain", "0.1", Patterns::Double(0.),
+                        "eps_s*: the accumulated strain of the peak [-].");
+      prm.leave_subsection();
+
+      prm.enter_subsection("mu(I)");
+      prm.declare_entry("Static friction", "0.38", Patterns::Double(0.),
+                        "mu_s = tan(theta_1) [-].");
+      prm.declare_entry("Limit friction", "0.64", Patterns::Double(0.),
+                        "mu_2 = tan(theta_2), reached as I -> infinity [-].");
+      prm.declare_entry("I0", "0.279", Patterns::Double(0.),
+                        "Inertial number at which mu is halfway [-].");
+      prm.declare_entry("Grain diameter", "5e-4", Patterns::Double(0.),
+                        "d in I = gamma_dot d / sqrt(p / rho_s) [m].");
+      prm.declare_entry("Grain density", "2500", Patterns::Double(0.),
+                        "rho_s in I [kg/m^3].");
+      prm.leave_subsection();
+
+      prm.enter_subsection("Bingham");
+      prm.declare_entry("Plastic viscosity", "1e-3", Patterns::Double(0.),
+                        "Viscosity above the yield stress [Pa s].");
+      prm.declare_entry("Yield stress", "10", Patterns::Double(0.),
+                        "tau_y [Pa].");
+      prm.leave_subsection();
+
+      prm.enter_subsection("Viscosity regularisation");
+      prm.declare_entry("Type", "minimum strain rate",
+                        Patterns::Selection(
+                          "minimum strain rate|viscosity cap|Papanastasiou"),
+                        "How the visco-plastic laws (flow formulation, "
+                        "strain-rate dependent, mu(I), Bingham) treat "
+                        "eps_dot -> 0, where their viscosity is infinite. "
+                        "'minimum strain rate': eps_dot is replaced by "
+                        "sqrt(eps_dot^2 + eps_min^2), smooth and bounded by "
+                        "a cap that scales with the pressure; 'viscosity "
+                        "cap': mu = min(mu, mu_max); 'Papanastasiou': the "
+                        "yield stress is multiplied by 1 - exp(-m eps_dot).");
+      prm.declare_entry("Minimum strain rate", "1e-3", Patterns::Double(0.),
+                        "eps_min of 'minimum strain rate' [1/s].");
+      prm.declare_entry("Maximum viscosity", "1e6", Patterns::Double(0.),
+                        "mu_max of 'viscosity cap' [Pa s].");
+      prm.declare_entry("Papanastasiou exponent", "1e3", Patterns::Double(0.),
+                        "m of 'Papanastasiou' [s].");
       prm.leave_subsection();
     }
     prm.leave_subsection();
@@ -339,6 +408,37 @@ namespace PFEM
     prm.enter_subsection("Newtonian");
     material.newtonian_viscosity = prm.get_double("Viscosity");
     prm.leave_subsection();
+    prm.enter_subsection("Flow formulation");
+    material.friction_b1 = prm.get_double("Friction b1");
+    material.cohesion_b2 = prm.get_double("Cohesion b2");
+    prm.leave_subsection();
+    prm.enter_subsection("Strain-rate dependent");
+    material.mu_lower     = prm.get_double("Lower friction");
+    material.mu_upper     = prm.get_double("Upper friction");
+    material.eps_dot_star = prm.get_double("Characteristic strain rate");
+    if (material.rheology == "strain-rate dependent")
+      material.cohesion_b2 = prm.get_double("Cohesion b2");
+    material.dilatancy  = prm.get_bool("Dilatancy");
+    material.beta_star  = prm.get_double("Dilatancy peak");
+    material.eps_s_star = prm.get_double("Dilatancy strain");
+    prm.leave_subsection();
+    prm.enter_subsection("mu(I)");
+    material.mu_i_static    = prm.get_double("Static friction");
+    material.mu_i_limit     = prm.get_double("Limit friction");
+    material.mu_i_i0        = prm.get_double("I0");
+    material.grain_diameter = prm.get_double("Grain diameter");
+    material.grain_density  = prm.get_double("Grain density");
+    prm.leave_subsection();
+    prm.enter_subsection("Bingham");
+    material.bingham_viscosity    = prm.get_double("Plastic viscosity");
+    material.bingham_yield_stress = prm.get_double("Yield stress");
+    prm.leave_subsection();
+    prm.enter_subsection("Viscosity regularisation");
+    material.regularisation         = prm.get("Type");
+    material.min_strain_rate        = prm.get_double("Minimum strain rate");
+    material.max_viscosity          = prm.get_double("Maximum viscosity");
+    material.papanastasiou_exponent = prm.get_double("Papanastasiou exponent");
+    prm.leave_subsection();
     prm.leave_subsection();
 
     prm.enter_subsection("Remeshing");
@@ -403,6 +503,44 @@ namespace PFEM
             "Material/Newtonian/Viscosity",
             material.newtonian_viscosity,
             "must be > 0 [Pa s]");
+    const std::string &law = material.rheology;
+    if (law == "strain-rate dependent")
+      {
+        require(material.eps_dot_star > 0,
+                "Material/Strain-rate dependent/Characteristic strain rate",
+                material.eps_dot_star, "must be > 0 [1/s]");
+        require(material.mu_upper > 0, "Material/Strain-rate dependent/Upper friction",
+                material.mu_upper, "must be > 0");
+        require(!material.dilatancy || material.eps_s_star > 0,
+                "Material/Strain-rate dependent/Dilatancy strain", material.eps_s_star,
+                "must be > 0 when Dilatancy = true");
+      }
+    if (law == "mu(I)")
+      {
+        require(material.mu_i_limit >= material.mu_i_static, "Material/mu(I)/Limit friction",
+                material.mu_i_limit, "must be >= Static friction");
+        require(material.mu_i_i0 > 0, "Material/mu(I)/I0", material.mu_i_i0, "must be > 0");
+        require(material.grain_diameter > 0, "Material/mu(I)/Grain diameter",
+                material.grain_diameter, "must be > 0 [m]");
+        require(material.grain_density > 0, "Material/mu(I)/Grain density",
+                material.grain_density, "must be > 0 [kg/m^3]");
+      }
+    if (law != "newtonian")
+      {
+        const std::string &type = material.regularisation;
+        if (type == "minimum strain rate")
+          require(material.min_strain_rate > 0,
+                  "Material/Viscosity regularisation/Minimum strain rate",
+                  material.min_strain_rate, "must be > 0 [1/s]");
+        if (type == "viscosity cap")
+          require(material.max_viscosity > 0,
+                  "Material/Viscosity regularisation/Maximum viscosity",
+                  material.max_viscosity, "must be > 0 [Pa s]");
+        if (type == "Papanastasiou")
+          require(material.papanastasiou_exponent > 0,
+                  "Material/Viscosity regularisation/Papanastasiou exponent",
+                  material.papanastasiou_exponent, "must be > 0 [s]");
+      }
     require(time.end_time > 0, "Time stepping/End time", time.end_time, "must be > 0 [s]");
     require(time.max_time_step > 0, "Time stepping/Maximum time step", time.max_time_step, "must be > 0 [s]");
     require(time.min_time_step > 0 && time.min_time_step <= time.max_time_step,

@@ -59,6 +59,25 @@ main(int argc, char **argv)
                  "subsection Time stepping\n  set Minimum time step = 1\n"
                  "  set Maximum time step = 1e-3\nend\n");
 
+  check_rejected("negative_friction",
+                 "subsection Material\n  set Rheology = flow formulation\n"
+                 "  subsection Flow formulation\n    set Friction b1 = -0.5\n  end\nend\n");
+  check_rejected("negative_cohesion",
+                 "subsection Material\n  subsection Flow formulation\n"
+                 "    set Cohesion b2 = -1\n  end\nend\n");
+  check_rejected("zero_characteristic_rate",
+                 "subsection Material\n  set Rheology = strain-rate dependent\n"
+                 "  subsection Strain-rate dependent\n    set Characteristic strain rate = 0\n"
+                 "  end\nend\n");
+  check_rejected("zero_upper_friction",
+                 "subsection Material\n  set Rheology = strain-rate dependent\n"
+                 "  subsection Strain-rate dependent\n    set Upper friction = 0\n"
+                 "  end\nend\n");
+  check_rejected("zero_minimum_strain_rate",
+                 "subsection Material\n  set Rheology = flow formulation\n"
+                 "  subsection Viscosity regularisation\n    set Minimum strain rate = 0\n"
+                 "  end\nend\n");
+
   // A valid file is accepted.
   std::ofstream("valid.prm") << "subsection Remeshing\n  set Alpha = 1.3\nend\n";
   deallog << "valid file: alpha = " << read_parameters("valid.prm").remeshing.alpha << std::endl;

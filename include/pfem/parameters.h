@@ -74,6 +74,37 @@ namespace PFEM
       double      gravity;       ///< magnitude of g, pointing in -y [m/s^2]
       std::string rheology;      ///< name of the constitutive law
       double      newtonian_viscosity; ///< mu of the Newtonian law [Pa s]
+
+      /// Drucker-Prager flow formulation: mu = (b2 + b1 p) / (3 eps_dot).
+      double friction_b1; ///< b1 [-]
+      double cohesion_b2; ///< b2 [Pa]
+
+      /// Strain-rate dependent residual strength:
+      /// b1(eps_dot) = mu_l + (mu_u - mu_l) / (1 + eps_dot_star / eps_dot)
+      /// + beta(eps_s), beta = beta_star (eps_s/eps_s_star) exp(1 - eps_s/eps_s_star).
+      double mu_lower;
+      double mu_upper;
+      double eps_dot_star;
+      bool   dilatancy;
+      double beta_star;
+      double eps_s_star;
+
+      /// mu(I) (Jop, Forterre, Pouliquen 2006).
+      double mu_i_static;
+      double mu_i_limit;
+      double mu_i_i0;
+      double grain_diameter;
+      double grain_density;
+
+      /// Bingham: mu = plastic viscosity + yield stress / shear rate.
+      double bingham_viscosity;
+      double bingham_yield_stress;
+
+      /// How eps_dot -> 0 is regularised in the visco-plastic laws.
+      std::string regularisation; ///< minimum strain rate | viscosity cap | Papanastasiou
+      double      min_strain_rate;
+      double      max_viscosity;
+      double      papanastasiou_exponent;
     } material;
 
     struct Remeshing

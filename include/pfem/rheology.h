@@ -81,6 +81,167 @@ namespace PFEM
     const double viscosity;
   };
 
+  /**
+   * How a visco-plastic law treats eps_dot -> 0, where mu = Y / (3 eps_dot)
+   * is infinite (Material/Viscosity regularisation).
+   */
+  struct Regularisation
+  {
+    enum class Type
+    {
+      minimum_strain_rate, ///< eps_dot -> sqrt(eps_dot^2 + eps_min^2)
+      viscosity_cap,       ///< mu -> min(mu, mu_max)
+      papanastasiou        ///< Y -> Y (1 - exp(-m eps_dot))
+    } type = Type::minimum_strain_rate;
+    double min_strain_rate = 1e-3;
+    double max_viscosity   = 1e6;
+    double exponent        = 1e3;
+  };
+
+  /**
+   * A visco-plastic law written as
+   *
+   *   mu = mu_v + Y(eps_dot, p, eps_s) / (3 eps_dot),
+   *
+   * with Y the strength (sqrt(3/2)|s| at yield) and mu_v a viscous part.
+   * Derived laws give Y and its derivatives; this class applies the
+   * regularisation and the chain rule.
+   */
+  class ViscoplasticRheology : public Rheology
+  {
+  public:
+    explicit ViscoplasticRheology(const Regularisation &regularisation);
+
+    ViscosityResponse
+    evaluate(const RheologyInput &input) const override;
+
+  protected:
+    struct Strength
+    {
+      double value              = 0.; ///< Y [Pa]
+      double d_d_strain_rate    = 0.;
+      double d_d_pressure       = 0.;
+    };
+
+    virtual Strength
+    strength(const RheologyInput &input) const = 0;
+
+    /// The rate-independent part mu_v (0 for frictional laws).
+    virtual double
+    viscous_part() const
+    {
+      return 0.;
+    }
+
+  private:
+    const Regularisation regularisation;
+  };
+
+  /// Drucker-Prager flow formulation: Y = b2 + b1 max(p, 0).
+  class FlowFormulationRheology : public ViscoplasticRheology
+  {
+  public:
+    FlowFormulationRheology(const double          b1,
+                            const double          b2,
+                            const Regularisation &regularisation);
+    std::string
+    name() const override
+    {
+      return "flow formulation";
+    }
+
+  protected:
+    Strength
+    strength(const RheologyInput &input) const override;
+
+  private:
+    const double b1, b2;
+  };
+
+  /**
+   * Strain-rate dependent residual strength: Y = b2 + b1(eps_dot, eps_s) p,
+   * b1 = mu_l + (mu_u - mu_l) / (1 + eps_dot_star / eps_dot) + beta(eps_s),
+   * beta = beta_star (eps_s / eps_s_star) exp(1 - eps_s / eps_s_star) if on.
+   */
+  class StrainRateDependentRheology : public ViscoplasticRheology
+  {
+  public:
+    StrainRateDependentRheology(const Parameters::Material &material,
+                                const Regularisation       &regularisation);
+    std::string
+    name() const override
+    {
+      return "strain-rate dependent";
+    }
+
+    /// b1 at a strain rate and accumulated strain.
+    double
+    friction(const double strain_rate, const double accumulated_strain) const;
+
+  protected:
+    Strength
+    strength(const RheologyInput &input) const override;
+
+  private:
+    const double mu_lower, mu_upper, eps_dot_star, b2;
+    const bool   dilatancy;
+    const double beta_star, eps_s_star;
+  };
+
+  /**
+   * mu(I) (Jop, Forterre, Pouliquen 2006): |tau| = mu(I) p with
+   * mu(I) = mu_s + (mu_2 - mu_s) / (I0/I + 1), I = gamma_dot d / sqrt(p/rho_s),
+   * gamma_dot = sqrt(3) eps_dot; hence Y = sqrt(3) mu(I) p.
+   */
+  class MuIRheology : public ViscoplasticRheology
+  {
+  public:
+    MuIRheology(const Parameters::Material &material,
+                const Regularisation       &regularisation);
+    std::string
+    name() const override
+    {
+      return "mu(I)";
+    }
+
+  protected:
+    Strength
+    strength(const RheologyInput &input) const override;
+
+  private:
+    const double mu_s, mu_2, i0, d, rho_s;
+  };
+
+  /// Bingham: |tau| = tau_y + mu_p gamma_dot, i.e. Y = sqrt(3) tau_y.
+  class BinghamRheology : public ViscoplasticRheology
+  {
+  public:
+    BinghamRheology(const double          plastic_viscosity,
+                    const double          yield_stress,
+                    const Regularisation &regularisation);
+    std::string
+    name() const override
+    {
+      return "bingham";
+    }
+
+  protected:
+    Strength
+    strength(const RheologyInput &input) const override;
+    double
+    viscous_part() const override
+    {
+      return plastic_viscosity;
+    }
+
+  private:
+    const double plastic_viscosity, yield_stress;
+  };
+
+  /// The regularisation given in the parameters.
+  Regularisation
+  make_regularisation(const Parameters::Material &material);
+
   /// Create the law named in Material/Rheology.
   std::unique_ptr<Rheology>
   create_rheology(const Parameters::Material &material);
