@@ -699,10 +699,25 @@ main(int argc, char **argv)
   const std::string usage = "usage: step-pfem scene.prm";
   if (argc == 2 && (std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h"))
     {
-      std::cout << usage << "\n\nRuns the PFEM scene described by the parameter file "
+      std::cout << usage << "\n       step-pfem --print-parameters | --describe-parameters"
+                << "\n\nRuns the PFEM scene described by the parameter file "
                 << "(see prm/ for examples and doc/intro.md for the method).\n"
+                << "--print-parameters writes a parameter file with every entry, its "
+                << "default and documentation; --describe-parameters gives the allowed "
+                << "values (both in doc/parameters.md).\n"
                 << "Exit codes: 0 success, 1 bad input, 2 bad command line, "
                 << "3 numerical failure, 4 a check of Checks/Bounds failed." << std::endl;
+      return 0;
+    }
+  if (argc == 2 && (std::string(argv[1]) == "--print-parameters" ||
+                    std::string(argv[1]) == "--describe-parameters"))
+    {
+      dealii::ParameterHandler prm;
+      PFEM::Parameters::declare(prm);
+      prm.print_parameters(std::cout,
+                           std::string(argv[1]) == "--print-parameters" ?
+                             dealii::ParameterHandler::PRM :
+                             dealii::ParameterHandler::Description);
       return 0;
     }
   if (argc != 2)

@@ -23,3 +23,9 @@ pfem_expect_failure(step_pfem_failure_stops
   ${CMAKE_CURRENT_SOURCE_DIR}/data/step_cut_stop.prm)
 add_test(NAME step_pfem_help COMMAND step-pfem --help)
 set_tests_properties(step_pfem_help PROPERTIES PASS_REGULAR_EXPRESSION "usage: step-pfem scene.prm")
+
+# doc/parameters.md is what the program declares (regenerate it with
+# contrib/make_parameter_reference.sh when this fails).
+add_test(NAME parameter_reference_in_sync
+  COMMAND sh -c "${CMAKE_SOURCE_DIR}/contrib/make_parameter_reference.sh ${CMAKE_BINARY_DIR} parameters.md > /dev/null && diff -q ${CMAKE_SOURCE_DIR}/doc/parameters.md parameters.md"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
