@@ -57,7 +57,7 @@ def run_case(binary, n_across, end_time, workdir, variant=""):
                 f"subsection Remeshing\n  set Particle spacing = {h!r}\nend\n"
                 f"subsection Time stepping\n  set End time = {end_time}\nend\n"
                 f"subsection Output\n  set Directory = {outdir}\n"
-                f"  set VTU interval = 0\n  set Print interval = 0\n"
+                f"  set VTU interval = 10\n  set Print interval = 0\n"
                 f"  set Timing = true\nend\n" + variant)
     env = dict(os.environ, DEAL_II_NUM_THREADS="1", OMP_NUM_THREADS="1")
     cmd = ["/usr/bin/time", "-v", binary, prm]
@@ -101,7 +101,7 @@ def main():
 
     lines = ["# Benchmarks", "",
              "Dam break (prm/dam_break.prm), one thread (`DEAL_II_NUM_THREADS=1`), "
-             f"simulated to t = {args.end_time} s.",
+             f"simulated to t = {args.end_time} s, ParaView output every 10 steps.",
              f"Machine: {machine()}.", "",
              "Command: `contrib/benchmark.py" +
              (f" --end-time {args.end_time}" if args.end_time != 0.05 else "") + "`", "",

@@ -127,6 +127,25 @@ namespace PFEM
                         "2",
                         Patterns::Integer(1, 10),
                         "Rows of fixed wall particles on each wall.");
+      prm.declare_entry("Normalised end time",
+                        "0",
+                        Patterns::Double(0.),
+                        "If > 0, the run ends at t = this * tau_c with "
+                        "tau_c = sqrt(Block height / g) (column collapse: "
+                        "4), instead of Time stepping/End time.");
+      prm.declare_entry("Door speed",
+                        "0",
+                        Patterns::Double(0.),
+                        "0: the block is released at t = 0 (the door "
+                        "vanishes). > 0: a door of wall particles at the "
+                        "block's right side is lifted at this speed [m/s] "
+                        "and removed once it clears the material.");
+      prm.declare_entry("Deposit thickness",
+                        "0",
+                        Patterns::Double(0.),
+                        "The runout l_inf_m is the front of the main body "
+                        "where the deposit is at least this thick [m] (0: "
+                        "the rightmost particle of the main body).");
     }
     prm.leave_subsection();
 
@@ -398,6 +417,9 @@ namespace PFEM
     scene.tank_width   = prm.get_double("Tank width");
     scene.tank_height  = prm.get_double("Tank height");
     scene.wall_layers  = prm.get_integer("Wall layers");
+    scene.normalised_end_time = prm.get_double("Normalised end time");
+    scene.door_speed          = prm.get_double("Door speed");
+    scene.deposit_thickness   = prm.get_double("Deposit thickness");
     prm.leave_subsection();
 
     prm.enter_subsection("Material");
@@ -563,6 +585,15 @@ namespace PFEM
             scene.tank_width,
             "must be >= Scene/Block width (the block must fit in the tank)");
     require(scene.tank_height > 0, "Scene/Tank height", scene.tank_height, "must be > 0 [m]");
+    require(scene.door_speed == 0. || scene.block_width + h < scene.tank_width,
+            "Scene/Door speed", scene.door_speed,
+            "needs room for the door: Block width + Particle spacing < Tank width");
+    if (scene.normalised_end_time > 0.)
+      require(material.gravity > 0., "Material/Gravity", material.gravity,
+              "must be > 0 when Scene/Normalised end time is used (tau_c = sqrt(H/g))");
+    if (scene.normalised_end_time > 0.)
+      time.end_time = scene.normalised_end_time *
+                      std::sqrt(scene.block_height / material.gravity);
   }
 
 

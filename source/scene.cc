@@ -31,12 +31,24 @@ namespace PFEM
     const unsigned int layers = scene.wall_layers;
 
     // Material: columns x = h ... (stopping one spacing short of the right
-    // wall), rows y = h ... block height.
-    const unsigned int nx = std::min(n_spacings(scene.block_width, h), n_tank - 1);
+    // wall), rows y = h ... block height. A door, if any, stands at
+    // x = block width, so the material domain is the same with and without
+    // it: the material columns then stop one spacing short of the door.
+    const bool         door = scene.door_speed > 0.;
+    const unsigned int n_block = n_spacings(scene.block_width, h);
+    const unsigned int nx = std::min(door ? n_block - 1 : n_block, n_tank - 1);
     const unsigned int ny = n_spacings(scene.block_height, h);
     for (unsigned int j = 1; j <= ny; ++j)
       for (unsigned int i = 1; i <= nx; ++i)
         particles.add(Point<2>(i * h, j * h), ParticleKind::material);
+
+    // The door: one column of wall particles that moves up at the door speed
+    // (a moving no-slip wall).
+    if (door)
+      for (unsigned int j = 1; j <= ny; ++j)
+        particles.add(Point<2>(n_block * h, j * h),
+                      ParticleKind::wall,
+                      Tensor<1, 2>({0., scene.door_speed}));
 
     // Bottom rows, spanning the side walls' layers too.
     for (unsigned int l = 0; l < layers; ++l)

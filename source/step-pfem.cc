@@ -34,6 +34,7 @@
 #include <filesystem>
 #include <iomanip>
 #include <iostream>
+#include <limits>
 
 namespace PFEM
 {
@@ -58,7 +59,8 @@ namespace PFEM
                                                   std::stod(row->second);
             passed = check.at_most ? (value <= check.limit) : (value >= check.limit);
           }
-        std::cout << "check " << (check.absolute ? "abs(" + check.name + ")" : check.name)
+        std::cout << std::defaultfloat << std::setprecision(6) << "check "
+                  << (check.absolute ? "abs(" + check.name + ")" : check.name)
                   << (check.at_most ? " <= " : " >= ") << check.limit << ": "
                   << (row == rows.end() ? "NO (no such summary value)" : passed ? "yes" : "NO")
                   << std::endl;
@@ -98,8 +100,19 @@ namespace PFEM
     void
     update_particle_distribution();
 
+    struct Deposit
+    {
+      double              runout         = 0.; ///< l_inf [m]
+      double              height         = 0.; ///< h_inf [m]
+      double              height_at_wall = 0.; ///< column height at x < 1.5 h [m]
+      std::vector<double> surface;             ///< y(x) per column of width h
+    };
+    Deposit
+    measure_deposit() const;
     double
     front_position() const;
+    void
+    write_profile() const;
     double
     max_particle_speed() const;
     double
@@ -306,8 +319,12 @@ namespace PFEM
     TimerOutput::Scope t(timer, "4a particle update");
     for (unsigned int i = 0; i < particles.size(); ++i)
       {
+        // Walls move with their prescribed velocity (zero but for a door).
         if (particles.is_wall(i))
-          continue;
+          {
+            particles.position[i] += dt * particles.velocity[i];
+            continue;
+          }
         const unsigned int v = mesh.vertex_of_particle[i];
         if (v != numbers::invalid_unsigned_int)
           {
@@ -386,6 +403,21 @@ namespace PFEM
         ++inserted;
       }
 
+    // A lifted door is removed once its lowest particle clears the material.
+    if (parameters.scene.door_speed > 0.)
+      {
+        double material_top = 0., door_bottom = std::numeric_limits<double>::max();
+        for (unsigned int i = 0; i < n_old; ++i)
+          if (!particles.is_wall(i))
+            material_top = std::max(material_top, particles.position[i][1]);
+          else if (particles.velocity[i].norm() > 0.)
+            door_bottom = std::min(door_bottom, particles.position[i][1]);
+        if (door_bottom > material_top + h && door_bottom < std::numeric_limits<double>::max())
+          for (unsigned int i = 0; i < n_old; ++i)
+            if (particles.is_wall(i) && particles.velocity[i].norm() > 0.)
+              remove[i] = true;
+      }
+
     remove.resize(particles.size(), false);
     particles.remove(remove);
   }
@@ -393,28 +425,74 @@ namespace PFEM
 
   // @sect3{Measures of the scene}
   //
-  // The front is the rightmost material particle of the main body, the
-  // body with the most triangles: isolated particles and detached droplets
-  // ahead of it are ignored.
-  double
-  PFEMProblem::front_position() const
+  // @sect4{The deposit}
+  //
+  // The deposit is the main body of the alpha shape, the body with the most
+  // triangles: isolated particles and detached droplets are ignored. Its
+  // surface y(x) is the highest main-body particle in each column of width h.
+  // The runout is the rightmost main-body particle where the deposit is at
+  // least Scene/Deposit thickness thick; the height its highest point.
+  PFEMProblem::Deposit
+  PFEMProblem::measure_deposit() const
   {
+    Deposit deposit;
+    const unsigned int n_bins =
+      static_cast<unsigned int>(std::ceil(parameters.scene.tank_width / h)) + 2;
+    deposit.surface.assign(n_bins, -std::numeric_limits<double>::max());
     if (alpha_shape.n_bodies == 0)
-      return 0.;
+      return deposit;
+
     std::vector<unsigned int> triangles_per_body(alpha_shape.n_bodies, 0);
     for (const unsigned int b : alpha_shape.body)
       ++triangles_per_body[b];
     const unsigned int main_body =
       std::max_element(triangles_per_body.begin(), triangles_per_body.end()) -
       triangles_per_body.begin();
-
-    double front = 0.;
+    std::vector<bool> in_main_body(particles.size(), false);
     for (unsigned int t = 0; t < alpha_shape.triangles.size(); ++t)
       if (alpha_shape.body[t] == main_body)
         for (const unsigned int i : alpha_shape.triangles[t])
-          if (!particles.is_wall(i))
-            front = std::max(front, particles.position[i][0]);
-    return front;
+          in_main_body[i] = !particles.is_wall(i);
+
+    auto bin_of = [&](const double x) {
+      return std::min(n_bins - 1,
+                      static_cast<unsigned int>(std::max(0., std::floor(x / h + 0.5))));
+    };
+    for (unsigned int i = 0; i < particles.size(); ++i)
+      if (in_main_body[i])
+        {
+          double &top = deposit.surface[bin_of(particles.position[i][0])];
+          top         = std::max(top, particles.position[i][1]);
+          deposit.height = std::max(deposit.height, particles.position[i][1]);
+        }
+    for (unsigned int i = 0; i < particles.size(); ++i)
+      if (in_main_body[i] && deposit.surface[bin_of(particles.position[i][0])] >=
+                               parameters.scene.deposit_thickness)
+        deposit.runout = std::max(deposit.runout, particles.position[i][0]);
+    deposit.height_at_wall = std::max({0., deposit.surface[0], deposit.surface[1]});
+    return deposit;
+  }
+
+
+  double
+  PFEMProblem::front_position() const
+  {
+    return measure_deposit().runout;
+  }
+
+
+  void
+  PFEMProblem::write_profile() const
+  {
+    const Deposit deposit = measure_deposit();
+    std::vector<std::vector<double>> rows;
+    for (unsigned int b = 0; b < deposit.surface.size(); ++b)
+      if (deposit.surface[b] > -std::numeric_limits<double>::max())
+        rows.push_back({b * h, deposit.surface[b]});
+    CsvWriter profile;
+    profile.open(parameters.output.directory + "/profile.csv", {"x_m", "y_m"});
+    for (const auto &row : rows)
+      profile.write_row(row);
   }
 
 
@@ -499,7 +577,8 @@ namespace PFEM
                       "inserted",
                       "removed",
                       "isolated",
-                      "front_x_m"});
+                      "front_x_m",
+                      "height_at_wall_m"});
   }
 
 
@@ -523,6 +602,11 @@ namespace PFEM
     data_out.add_data_vector(strain_rate, "strain_rate");
     data_out.add_data_vector(viscosity, "viscosity");
     data_out.build_patches(flow_solver.get_mapping());
+    // zlib's best compression is the default; fast compression writes the
+    // same data several times faster (measured, doc/benchmarks.md).
+    DataOutBase::VtkFlags flags;
+    flags.compression_level = DataOutBase::VtkFlags::ZlibCompressionLevel::best_speed;
+    data_out.set_flags(flags);
 
     std::ostringstream name;
     name << "solution-" << std::setw(5) << std::setfill('0') << step << ".vtu";
@@ -574,6 +658,8 @@ namespace PFEM
       {"area_final_m2", number(mesh.area)},
       {"area_change_rel", number(mesh.area / initial_area - 1.)},
       {"front_x_m", number(front_position())},
+      {"l_inf_m", number(measure_deposit().runout)},
+      {"h_inf_m", number(measure_deposit().height)},
       {"max_velocity_m_s", number(max_particle_speed())},
       {"kinetic_energy_J_m", number(kinetic_energy())}};
     if (block_fills_tank(parameters.scene, h))
@@ -583,6 +669,7 @@ namespace PFEM
     for (const auto &[name, value] : rows)
       std::cout << "  " << name << " = " << value << std::endl;
 
+    write_profile();
     const bool checks_passed = print_checks(parameters.checks, rows);
 
     rows.emplace_back("wall_time_s", number(wall_time));
@@ -663,6 +750,7 @@ namespace PFEM
         update_particle_distribution();
         remesh();
 
+        const Deposit deposit = measure_deposit();
         time_series.write_row({double(step),
                                time,
                                dt,
@@ -677,7 +765,8 @@ namespace PFEM
                                double(inserted - inserted_before),
                                double(removed - removed_before),
                                double(n_isolated_material()),
-                               front_position()});
+                               deposit.runout,
+                               deposit.height_at_wall});
 
         if (parameters.output.print_interval > 0 &&
             step % parameters.output.print_interval == 0)

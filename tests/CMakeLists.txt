@@ -3,6 +3,7 @@
 set(TEST_LIBRARIES pfem)
 set(TEST_TARGET step-pfem)
 include_directories(${CMAKE_SOURCE_DIR}/include ${CMAKE_SOURCE_DIR}/tests)
+add_definitions(-DPFEM_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 deal_ii_pickup_tests()
 
 # The real executable on bad input: one line on stderr naming the problem and

@@ -1,0 +1,45 @@
+// Every scene committed under prm/ is a valid, consistent parameter file. For
+// the column collapses, the column, material and end time are printed, so that
+// a scene that no longer matches the shared experiment data shows as a diff.
+
+#include <pfem/parameters.h>
+
+#include "tests.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+
+using namespace PFEM;
+
+int
+main(int argc, char **argv)
+{
+  Utilities::MPI::MPI_InitFinalize mpi(argc, argv, 1);
+  PFEMTests::LogToOutput           log(6);
+
+  std::vector<std::filesystem::path> files;
+  for (const auto &entry : std::filesystem::recursive_directory_iterator(PFEM_SOURCE_DIR "/prm"))
+    if (entry.path().extension() == ".prm")
+      files.push_back(entry.path());
+  std::sort(files.begin(), files.end());
+
+  for (const auto &file : files)
+    {
+      const std::string name = std::filesystem::relative(file, PFEM_SOURCE_DIR).string();
+      try
+        {
+          const Parameters p = read_parameters(file.string());
+          deallog << name << ": l_i = " << p.scene.block_width
+                  << " m, h_i = " << p.scene.block_height << " m, rho = " << p.material.density
+                  << ", " << p.material.rheology << " b1 = " << p.material.friction_b1
+                  << ", h = " << p.remeshing.particle_spacing
+                  << " m, end time = " << p.time.end_time << " s" << std::endl;
+        }
+      catch (const InputError &e)
+        {
+          deallog << name << ": REJECTED: " << e.what() << std::endl;
+        }
+    }
+  deallog << files.size() << " scene files" << std::endl;
+}
