@@ -129,7 +129,10 @@ def main():
                 math.log(float(s1["mesh_nodes_final"]) / float(s0["mesh_nodes_final"]))
             lines.append(f"- {label}: cost per step grows like N^{exponent:.2f} "
                          "(N = mesh nodes, between the two sizes).")
-    lines.append("")
+    lines += ["", "Wall times on this shared 2-core VM drift between runs by up to about 30% "
+              "(all phases alike); compare phases within one table, and rerun before "
+              "concluding on a few per cent. `valgrind --tool=callgrind` gives repeatable "
+              "instruction counts for such comparisons.", ""]
     with open(args.output, "w") as f:
         f.write("\n".join(lines))
     print(f"wrote {args.output}")
