@@ -109,10 +109,8 @@ namespace PFEM
     };
     Deposit
     measure_deposit() const;
-    double
-    front_position() const;
     void
-    write_profile() const;
+    write_profile(const Deposit &deposit) const;
     double
     max_particle_speed() const;
     double
@@ -474,17 +472,9 @@ namespace PFEM
   }
 
 
-  double
-  PFEMProblem::front_position() const
-  {
-    return measure_deposit().runout;
-  }
-
-
   void
-  PFEMProblem::write_profile() const
+  PFEMProblem::write_profile(const Deposit &deposit) const
   {
-    const Deposit deposit = measure_deposit();
     std::vector<std::vector<double>> rows;
     for (unsigned int b = 0; b < deposit.surface.size(); ++b)
       if (deposit.surface[b] > -std::numeric_limits<double>::max())
@@ -642,7 +632,9 @@ namespace PFEM
       return s.str();
     };
 
-    // Everything but the wall time is also printed, for the tests.
+    // Everything but the wall time is also printed, for the tests. The front
+    // of a dam break and the runout of a collapse are the same measure.
+    const Deposit deposit = measure_deposit();
     std::vector<std::pair<std::string, std::string>> rows = {
       {"steps", std::to_string(step)},
       {"final_time_s", number(time)},
@@ -657,9 +649,9 @@ namespace PFEM
       {"area_initial_m2", number(initial_area)},
       {"area_final_m2", number(mesh.area)},
       {"area_change_rel", number(mesh.area / initial_area - 1.)},
-      {"front_x_m", number(front_position())},
-      {"l_inf_m", number(measure_deposit().runout)},
-      {"h_inf_m", number(measure_deposit().height)},
+      {"front_x_m", number(deposit.runout)},
+      {"l_inf_m", number(deposit.runout)},
+      {"h_inf_m", number(deposit.height)},
       {"max_velocity_m_s", number(max_particle_speed())},
       {"kinetic_energy_J_m", number(kinetic_energy())}};
     if (block_fills_tank(parameters.scene, h))
@@ -669,7 +661,7 @@ namespace PFEM
     for (const auto &[name, value] : rows)
       std::cout << "  " << name << " = " << value << std::endl;
 
-    write_profile();
+    write_profile(deposit);
     const bool checks_passed = print_checks(parameters.checks, rows);
 
     rows.emplace_back("wall_time_s", number(wall_time));
