@@ -597,8 +597,48 @@ namespace PFEM
   }
 
 
+  namespace
+  {
+    /// Apply "Section/Subsection/Entry=value" to the handler.
+    void
+    apply_override(ParameterHandler &prm, const std::string &assignment)
+    {
+      const auto equals = assignment.find('=');
+      const auto slash  = assignment.rfind('/', equals);
+      if (equals == std::string::npos || slash == std::string::npos)
+        throw InputError("--set '" + assignment +
+                         "': expected 'Section/Entry=value', e.g. 'Remeshing/Alpha=1.3'");
+      std::vector<std::string> sections;
+      std::istringstream       path(assignment.substr(0, slash));
+      for (std::string section; std::getline(path, section, '/');)
+        sections.push_back(trim(section));
+      const std::string entry = trim(assignment.substr(slash + 1, equals - slash - 1));
+      const std::string value = trim(assignment.substr(equals + 1));
+
+      unsigned int entered = 0;
+      try
+        {
+          for (const auto &section : sections)
+            {
+              prm.enter_subsection(section);
+              ++entered;
+            }
+          prm.set(entry, value);
+        }
+      catch (const ExceptionBase &e)
+        {
+          for (; entered > 0; --entered)
+            prm.leave_subsection();
+          throw InputError("--set '" + assignment + "': " + one_line(e));
+        }
+      for (; entered > 0; --entered)
+        prm.leave_subsection();
+    }
+  } // namespace
+
+
   Parameters
-  read_parameters(const std::string &filename)
+  read_parameters(const std::string &filename, const std::vector<std::string> &overrides)
   {
     if (!std::filesystem::is_regular_file(filename))
       throw InputError("cannot open parameter file '" + filename +
@@ -616,6 +656,9 @@ namespace PFEM
       {
         throw InputError(filename + ": " + one_line(e));
       }
+
+    for (const auto &assignment : overrides)
+      apply_override(prm, assignment);
 
     Parameters parameters;
     try

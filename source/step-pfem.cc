@@ -777,7 +777,8 @@ int
 main(int argc, char **argv)
 {
   dealii::Utilities::MPI::MPI_InitFinalize mpi(argc, argv, 1);
-  const std::string usage = "usage: step-pfem scene.prm";
+  const std::string usage =
+    "usage: step-pfem scene.prm [--set \"Section/Entry=value\"]...";
   if (argc == 2 && (std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h"))
     {
       std::cout << usage << "\n       step-pfem --print-parameters | --describe-parameters"
@@ -801,14 +802,23 @@ main(int argc, char **argv)
                              dealii::ParameterHandler::Description);
       return 0;
     }
-  if (argc != 2)
+  // step-pfem scene.prm [--set "Section/Entry=value"]...
+  std::vector<std::string> overrides;
+  bool                     well_formed = argc >= 2 && argv[1][0] != '-';
+  for (int i = 2; well_formed && i < argc; i += 2)
+    {
+      well_formed = (std::string(argv[i]) == "--set" && i + 1 < argc);
+      if (well_formed)
+        overrides.emplace_back(argv[i + 1]);
+    }
+  if (!well_formed)
     {
       std::cerr << usage << std::endl;
       return 2;
     }
   try
     {
-      const PFEM::Parameters parameters = PFEM::read_parameters(argv[1]);
+      const PFEM::Parameters parameters = PFEM::read_parameters(argv[1], overrides);
       PFEM::PFEMProblem      problem(parameters);
       if (!problem.run())
         {

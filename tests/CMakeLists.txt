@@ -10,7 +10,7 @@ deal_ii_pickup_tests()
 # a non-zero exit code (the messages themselves are checked by bad_input.cc).
 function(pfem_expect_failure name pattern)
   add_test(NAME ${name}
-    COMMAND sh -c "! \"$0\" \"$@\" 2>${name}.stderr && grep -qF \"${pattern}\" ${name}.stderr && test $(wc -l < ${name}.stderr) -eq 1"
+    COMMAND sh -c "! \"$0\" \"$@\" 2>${name}.stderr && grep -qF -e \"${pattern}\" ${name}.stderr && test $(wc -l < ${name}.stderr) -eq 1"
             $<TARGET_FILE:step-pfem> ${ARGN}
     WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 endfunction()
@@ -30,3 +30,17 @@ set_tests_properties(step_pfem_help PROPERTIES PASS_REGULAR_EXPRESSION "usage: s
 add_test(NAME parameter_reference_in_sync
   COMMAND sh -c "${CMAKE_SOURCE_DIR}/contrib/make_parameter_reference.sh ${CMAKE_BINARY_DIR} parameters.md > /dev/null && diff -q ${CMAKE_SOURCE_DIR}/doc/parameters.md parameters.md"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+
+# --set overrides entries of the file: the end time set to 3 steps of 1 ms,
+# and the bound that checks it (exit code 4 if the override had no effect).
+add_test(NAME step_pfem_set_override
+  COMMAND step-pfem ${CMAKE_CURRENT_SOURCE_DIR}/hydrostatic_column.prm
+          --set "Time stepping/End time=0.003" --set "Output/Directory=set_override"
+          --set "Output/Print interval=0" --set "Checks/Bounds=steps >= 3; steps <= 3"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+pfem_expect_failure(step_pfem_set_bad_value
+  "--set 'Remeshing/Alpha=abc': The string <abc> does not match"
+  ${CMAKE_CURRENT_SOURCE_DIR}/hydrostatic_column.prm --set Remeshing/Alpha=abc)
+pfem_expect_failure(step_pfem_set_unknown_entry
+  "--set 'Remeshing/Alpah=1.3'"
+  ${CMAKE_CURRENT_SOURCE_DIR}/hydrostatic_column.prm --set Remeshing/Alpah=1.3)

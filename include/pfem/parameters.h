@@ -169,11 +169,14 @@ namespace PFEM
   };
 
   /**
-   * Read a parameter file (plus `Section/Entry=value` overrides) into a
+   * Read a parameter file, then apply `Section/Subsection/Entry=value`
+   * overrides in order (as given by --set on the command line), into a
    * Parameters object. Throws InputError with a one-line message on any
    * problem: missing file, syntax error, unknown entry, value out of range.
    */
-  Parameters read_parameters(const std::string &filename);
+  Parameters
+  read_parameters(const std::string              &filename,
+                  const std::vector<std::string> &overrides = {});
 } // namespace PFEM
 
 #endif
