@@ -438,6 +438,7 @@ namespace PFEM
     material.mu_lower     = prm.get_double("Lower friction");
     material.mu_upper     = prm.get_double("Upper friction");
     material.eps_dot_star = prm.get_double("Characteristic strain rate");
+    // cohesion_b2 is the b2 of the law in use; each law has its own entry.
     if (material.rheology == "strain-rate dependent")
       material.cohesion_b2 = prm.get_double("Cohesion b2");
     material.dilatancy  = prm.get_bool("Dilatancy");

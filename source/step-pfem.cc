@@ -310,14 +310,14 @@ namespace PFEM
   //
   // Particles in the mesh take the velocity and pressure of their vertex and
   // move with it. Isolated material particles fly ballistically under
-  // gravity. Wall particles stay where they are.
+  // gravity. Wall particles move with their prescribed velocity: zero, but
+  // for a lifted door.
   void
   PFEMProblem::move_particles(const double dt)
   {
     TimerOutput::Scope t(timer, "4a particle update");
     for (unsigned int i = 0; i < particles.size(); ++i)
       {
-        // Walls move with their prescribed velocity (zero but for a door).
         if (particles.is_wall(i))
           {
             particles.position[i] += dt * particles.velocity[i];
@@ -404,16 +404,19 @@ namespace PFEM
     // A lifted door is removed once its lowest particle clears the material.
     if (parameters.scene.door_speed > 0.)
       {
+        // The door is the only moving wall.
+        auto is_door = [&](const unsigned int i) {
+          return particles.is_wall(i) && particles.velocity[i].norm() > 0.;
+        };
         double material_top = 0., door_bottom = std::numeric_limits<double>::max();
         for (unsigned int i = 0; i < n_old; ++i)
-          if (!particles.is_wall(i))
-            material_top = std::max(material_top, particles.position[i][1]);
-          else if (particles.velocity[i].norm() > 0.)
+          if (is_door(i))
             door_bottom = std::min(door_bottom, particles.position[i][1]);
-        if (door_bottom > material_top + h && door_bottom < std::numeric_limits<double>::max())
+          else if (!particles.is_wall(i))
+            material_top = std::max(material_top, particles.position[i][1]);
+        if (door_bottom > material_top + h) // also false if there is no door left
           for (unsigned int i = 0; i < n_old; ++i)
-            if (particles.is_wall(i) && particles.velocity[i].norm() > 0.)
-              remove[i] = true;
+            remove[i] = remove[i] || is_door(i);
       }
 
     remove.resize(particles.size(), false);
@@ -475,14 +478,11 @@ namespace PFEM
   void
   PFEMProblem::write_profile(const Deposit &deposit) const
   {
-    std::vector<std::vector<double>> rows;
-    for (unsigned int b = 0; b < deposit.surface.size(); ++b)
-      if (deposit.surface[b] > -std::numeric_limits<double>::max())
-        rows.push_back({b * h, deposit.surface[b]});
     CsvWriter profile;
     profile.open(parameters.output.directory + "/profile.csv", {"x_m", "y_m"});
-    for (const auto &row : rows)
-      profile.write_row(row);
+    for (unsigned int b = 0; b < deposit.surface.size(); ++b)
+      if (deposit.surface[b] > -std::numeric_limits<double>::max())
+        profile.write_row({b * h, deposit.surface[b]});
   }
 
 
