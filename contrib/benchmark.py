@@ -1,9 +1,12 @@
 #!/usr/bin/python3
 """Time every phase of a PFEM step and write doc/benchmarks.md.
 
-Runs the dam break (prm/dam_break.prm) at about 3 000 and 12 000 water
-particles on one thread, with Output/Timing on, and reads timing.csv,
-summary.csv and the peak resident memory (/usr/bin/time -v).
+1. The dam break (prm/dam_break.prm) at about 3 000 and 12 000 water
+   particles, both solver variants, to --end-time.
+2. Koshizuka & Oka's dam break (prm/dam_break_koshizuka_*.prm) at h = 7.3
+   and 3.65 mm to t = 0.3 s, against the peer code of issue 4.
+All on one thread, with Output/Timing on; reads timing.csv, summary.csv and
+the peak resident memory (/usr/bin/time -v).
 
 Usage: contrib/benchmark.py [--build build] [--end-time 0.05] [--cases 39,77]
 """
@@ -50,15 +53,21 @@ VARIANTS = {
 def run_case(binary, n_across, end_time, workdir, variant=""):
     h = A / n_across
     tag = f"{n_across}_{abs(hash(variant))}"
-    outdir = os.path.join(workdir, f"dam_break_{tag}")
-    prm = os.path.join(workdir, f"dam_break_{tag}.prm")
+    extra = (f"subsection Remeshing\n  set Particle spacing = {h!r}\nend\n"
+             f"subsection Time stepping\n  set End time = {end_time}\nend\n" + variant)
+    summary, timing, rss_kb = run_scene(binary, os.path.join(ROOT, "prm", "dam_break.prm"),
+                                        os.path.join(workdir, f"dam_break_{tag}"), extra)
+    return h, summary, timing, rss_kb
+
+
+def run_scene(binary, scene, outdir, extra=""):
+    """Run scene (plus the entries in extra) with timing; summary, timing, RSS."""
+    prm = outdir + ".prm"
     with open(prm, "w") as f:
-        f.write(f"include {os.path.join(ROOT, 'prm', 'dam_break.prm')}\n"
-                f"subsection Remeshing\n  set Particle spacing = {h!r}\nend\n"
-                f"subsection Time stepping\n  set End time = {end_time}\nend\n"
+        f.write(f"include {scene}\n"
                 f"subsection Output\n  set Directory = {outdir}\n"
                 f"  set VTU interval = 10\n  set Print interval = 0\n"
-                f"  set Timing = true\nend\n" + variant)
+                f"  set Timing = true\nend\n" + extra)
     env = dict(os.environ, DEAL_II_NUM_THREADS="1", OMP_NUM_THREADS="1")
     cmd = ["/usr/bin/time", "-v", binary, prm]
     result = subprocess.run(cmd, env=env, capture_output=True, text=True)
@@ -68,7 +77,36 @@ def run_case(binary, n_across, end_time, workdir, variant=""):
                            result.stderr).group(1))
     summary = read_name_value(os.path.join(outdir, "summary.csv"))
     timing = read_name_value(os.path.join(outdir, "timing.csv"))
-    return h, summary, timing, rss_kb
+    return summary, timing, rss_kb
+
+
+# The peer code of issue 4 on this machine: ms per step and area change at
+# t = 0.3 s, Koshizuka & Oka's dam break.
+PEER = {"7p3": ("110-160", 135., "+4%"), "3p65": ("1150", 1150., "+4%")}
+
+
+def koshizuka_table(binary, workdir):
+    lines = ["", "## Koshizuka & Oka dam break against the peer code", "",
+             "Water column L = 0.146 m, height 2L, tank 4L, to t = 0.3 s "
+             "(`prm/dam_break_koshizuka_*.prm`), one thread, ParaView output every 10 steps. "
+             "Peer: a C++ PFEM code (CGAL + Eigen, PSPG P1-P1, Picard, Eigen SparseLU per "
+             "iteration), as measured on this machine (issue 4).", "",
+             "| h | particles (with walls) | steps | ms per step | peer ms per step | speed-up "
+             "| area change | peer area change | peak RSS [MB] |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for tag in ("7p3", "3p65"):
+        scene = os.path.join(ROOT, "prm", f"dam_break_koshizuka_{tag}mm.prm")
+        summary, timing, rss_kb = run_scene(binary, scene, os.path.join(workdir, "ko_" + tag))
+        ms = 1e3 * float(timing["total"]) / int(summary["steps"])
+        peer_text, peer_ms, peer_area = PEER[tag]
+        lines.append(f"| {tag.replace('p', '.')} mm | {summary['particles_final']} | "
+                     f"{summary['steps']} | {ms:.1f} | {peer_text} | {peer_ms / ms:.1f}x | "
+                     f"{100 * float(summary['area_change_rel']):+.2f}% | {peer_area} | "
+                     f"{rss_kb / 1024:.0f} |")
+        print(f"Koshizuka-Oka h = {tag}: {ms:.1f} ms/step", flush=True)
+    lines.append("")
+    lines.append("Speed-up: the peer's ms per step (mid-range at 7.3 mm) over ours.")
+    return lines
 
 
 def main():
@@ -86,6 +124,7 @@ def main():
     rows = []
     phases = None
     with tempfile.TemporaryDirectory() as workdir:
+        koshizuka = koshizuka_table(binary, workdir)
         for label, variant in VARIANTS.items():
             for n in cases:
                 h, summary, timing, rss_kb = run_case(binary, n, args.end_time, workdir,
@@ -133,6 +172,9 @@ def main():
               "(all phases alike); compare phases within one table, and rerun before "
               "concluding on a few per cent. `valgrind --tool=callgrind` gives repeatable "
               "instruction counts for such comparisons.", ""]
+    lines += koshizuka
+    lines += ["", "Notes on what was tried, and the column collapse timings: "
+              "`doc/benchmark_notes.md`.", ""]
     with open(args.output, "w") as f:
         f.write("\n".join(lines))
     print(f"wrote {args.output}")

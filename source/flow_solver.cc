@@ -13,6 +13,7 @@
 
 #include <pfem/flow_solver.h>
 
+#include <Eigen/Dense>
 #include <Eigen/SparseCholesky>
 #include <Eigen/SparseLU>
 #include <Epetra_CrsMatrix.h>
@@ -22,6 +23,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <deque>
 #include <sstream>
 
 namespace PFEM
@@ -104,6 +106,101 @@ namespace PFEM
         }
       return exception.what();
     }
+    /**
+     * Anderson acceleration of the fixed-point map x -> G(x), where G(x) is
+     * the solution of the system linearised at x (one Picard step). From
+     * the last m pairs (x_j, G(x_j)) it forms the combination of the G(x_j)
+     * whose combined residual G(x) - x is least in the least-squares sense.
+     * Velocity and pressure residuals are weighted by the inverse norms of
+     * the first Picard solution, so that neither dominates by its units.
+     */
+    class AndersonAcceleration
+    {
+    public:
+      AndersonAcceleration(const unsigned int       depth,
+                           const std::vector<bool> &is_velocity_dof)
+        : depth(depth)
+        , is_velocity_dof(is_velocity_dof)
+      {}
+
+      /// The next iterate, from the current one x and its Picard image g.
+      Vector<double>
+      next_iterate(const Vector<double> &x, const Vector<double> &g)
+      {
+        if (weight.size() == 0)
+          set_weights(g);
+
+        Vector<double> residual(g);
+        residual -= x;
+        residual.scale(weight);
+
+        if (previous_residual.size() != 0)
+          {
+            Vector<double> residual_difference(residual);
+            residual_difference -= previous_residual;
+            Vector<double> image_difference(g);
+            image_difference -= previous_image;
+            residual_differences.push_back(std::move(residual_difference));
+            image_differences.push_back(std::move(image_difference));
+            if (residual_differences.size() > depth)
+              {
+                residual_differences.pop_front();
+                image_differences.pop_front();
+              }
+          }
+        previous_residual = residual;
+        previous_image    = g;
+
+        if (residual_differences.empty())
+          return g;
+
+        const Eigen::VectorXd gamma = mixing_coefficients(residual);
+        Vector<double>        mixed(g);
+        for (unsigned int j = 0; j < image_differences.size(); ++j)
+          mixed.add(-gamma[j], image_differences[j]);
+        return mixed;
+      }
+
+    private:
+      void
+      set_weights(const Vector<double> &g)
+      {
+        double velocity_norm = 0., pressure_norm = 0.;
+        for (unsigned int i = 0; i < g.size(); ++i)
+          (is_velocity_dof[i] ? velocity_norm : pressure_norm) += g[i] * g[i];
+        velocity_norm = std::sqrt(velocity_norm);
+        pressure_norm = std::sqrt(pressure_norm);
+        weight.reinit(g.size());
+        for (unsigned int i = 0; i < g.size(); ++i)
+          {
+            const double norm = is_velocity_dof[i] ? velocity_norm : pressure_norm;
+            weight[i]         = norm > 0. ? 1. / norm : 1.;
+          }
+      }
+
+      /// gamma = argmin |residual - sum_j gamma_j residual_differences[j]|.
+      Eigen::VectorXd
+      mixing_coefficients(const Vector<double> &residual) const
+      {
+        const unsigned int n = residual.size();
+        const unsigned int m = residual_differences.size();
+        Eigen::MatrixXd    differences(n, m);
+        for (unsigned int j = 0; j < m; ++j)
+          for (unsigned int i = 0; i < n; ++i)
+            differences(i, j) = residual_differences[j][i];
+        const Eigen::Map<const Eigen::VectorXd> f(residual.begin(), n);
+        return differences.colPivHouseholderQr().solve(f);
+      }
+
+      const unsigned int         depth;
+      const std::vector<bool>   &is_velocity_dof;
+      Vector<double>             weight;
+      Vector<double>             previous_residual;
+      Vector<double>             previous_image;
+      std::deque<Vector<double>> residual_differences;
+      std::deque<Vector<double>> image_differences;
+    };
+
   } // namespace
 
 
@@ -160,7 +257,7 @@ namespace PFEM
   {
     problem = flow_problem;
     if (eigen)
-      eigen->pattern_analyzed = false;
+      eigen->pattern_analyzed = eigen->factorised = false;
 
     const bool transient = problem.time_step > 0.;
     inertia_coefficient  = transient ? problem.density / problem.time_step : 0.;
@@ -316,6 +413,9 @@ namespace PFEM
                 local_solution[i] * cell_values.shape_value(i, q);
           }
         input.strain_rate = effective_strain_rate(velocity_gradient);
+        if (!cell_accumulated_strain.empty())
+          input.accumulated_strain =
+            cell_accumulated_strain[cell_values.get_cell()->active_cell_index()];
         viscosity[q]      = rheology.evaluate(input).viscosity;
         if (strain_rate != nullptr)
           (*strain_rate)[q] = input.strain_rate;
@@ -676,7 +776,7 @@ namespace PFEM
 
   template <int dim>
   void
-  FlowSolver<dim>::equilibrate_system()
+  FlowSolver<dim>::equilibrate_system(const bool recompute_scaling)
   {
     // Symmetric scaling D A D y = D b, x = D y. Velocity rows by their
     // diagonal; pressure rows by the diagonal of the approximate Schur
@@ -685,6 +785,13 @@ namespace PFEM
     // slower) or loses accuracy, for mu = 1e9 or rho/dt = 1e6.
     Epetra_CrsMatrix &matrix  = writable_epetra_matrix(system_matrix);
     Epetra_Vector    &scaling = *dof_scaling.trilinos_vector()(0);
+    if (!recompute_scaling)
+      {
+        matrix.LeftScale(scaling);
+        matrix.RightScale(scaling);
+        system_rhs.scale(dof_scaling);
+        return;
+      }
     Epetra_Vector     diagonal(matrix.RowMap());
     matrix.ExtractDiagonalCopy(diagonal);
 
@@ -726,6 +833,7 @@ namespace PFEM
     Eigen::SimplicialLDLT<ColumnMatrix, Eigen::Lower, Eigen::AMDOrdering<int>> ldlt;
     Eigen::SparseLU<ColumnMatrix, Eigen::COLAMDOrdering<int>>                  lu;
     bool pattern_analyzed = false;
+    bool factorised       = false; ///< ldlt holds a factor of this mesh
 
     std::vector<int>    row_start, column;
     std::vector<double> value;
@@ -780,9 +888,64 @@ namespace PFEM
 
 
 
+  namespace
+  {
+    /**
+     * Right-preconditioned BiCGSTAB for A x = b, from the initial x, with
+     * the preconditioner apply_inverse(r) ~ A^-1 r. Returns the number of
+     * iterations, or 0 if the relative residual did not reach `tolerance`
+     * within max_iterations (x is then unusable).
+     */
+    template <typename Matrix, typename Preconditioner>
+    unsigned int
+    preconditioned_bicgstab(const Matrix          &A,
+                            const Eigen::VectorXd &b,
+                            Eigen::VectorXd       &x,
+                            const Preconditioner  &apply_inverse,
+                            const double           tolerance,
+                            const unsigned int     max_iterations)
+    {
+      const double    target = tolerance * b.norm();
+      Eigen::VectorXd r      = b - A * x;
+      if (r.norm() <= target)
+        return 1;
+      const Eigen::VectorXd r0 = r;
+      Eigen::VectorXd       p  = Eigen::VectorXd::Zero(b.size());
+      Eigen::VectorXd       v  = p;
+      double                rho = 1., alpha = 1., omega = 1.;
+      for (unsigned int k = 1; k <= max_iterations; ++k)
+        {
+          const double rho_new = r0.dot(r);
+          if (rho_new == 0. || omega == 0.)
+            return 0;
+          p = r + (rho_new / rho) * (alpha / omega) * (p - omega * v);
+          const Eigen::VectorXd y = apply_inverse(p);
+          v                       = A * y;
+          alpha                   = rho_new / r0.dot(v);
+          x += alpha * y;
+          r -= alpha * v;
+          if (r.norm() <= target)
+            return k;
+          const Eigen::VectorXd z = apply_inverse(r);
+          const Eigen::VectorXd t = A * z;
+          omega                   = t.dot(r) / t.dot(t);
+          x += omega * z;
+          r -= omega * t;
+          if (!std::isfinite(r.norm()))
+            return 0;
+          if (r.norm() <= target)
+            return k;
+          rho = rho_new;
+        }
+      return 0;
+    }
+  } // namespace
+
+
+
   template <int dim>
-  void
-  FlowSolver<dim>::solve_with_eigen()
+  unsigned int
+  FlowSolver<dim>::solve_with_eigen(const bool reuse_factor)
   {
     if (!eigen)
       eigen = std::make_unique<EigenSolvers>();
@@ -815,13 +978,36 @@ namespace PFEM
         // Symmetric: the compressed rows are also the compressed columns.
         const Eigen::Map<const typename EigenSolvers::ColumnMatrix> columns(
           n, n, nnz, row_start, column, value);
+
+        // A later Picard iteration on the same mesh: the factor of an
+        // earlier matrix (same scaling) preconditions BiCGSTAB, started from
+        // the last solution. Refactorise only if that does not converge.
+        if (reuse_factor && e.factorised)
+          {
+            Eigen::VectorXd y(n);
+            for (int i = 0; i < n; ++i)
+              y[i] = x[i] / (*dof_scaling.trilinos_vector()(0))[i];
+            const unsigned int iterations = preconditioned_bicgstab(
+              columns,
+              Eigen::VectorXd(b),
+              y,
+              [&](const Eigen::VectorXd &r) -> Eigen::VectorXd { return e.ldlt.solve(r); },
+              parameters.linear_tolerance,
+              /*max_iterations=*/20);
+            if (iterations > 0)
+              {
+                x = y;
+                return iterations;
+              }
+          }
         if (!e.pattern_analyzed)
           e.ldlt.analyzePattern(columns);
         e.ldlt.factorize(columns);
         if (e.ldlt.info() != Eigen::Success)
           throw NumericalFailure("Eigen LDLT factorisation failed (matrix not "
                                  "quasi-definite?)");
-        x = e.ldlt.solve(b);
+        x            = e.ldlt.solve(b);
+        e.factorised = true;
       }
     else
       {
@@ -836,6 +1022,7 @@ namespace PFEM
         x = e.lu.solve(b);
       }
     e.pattern_analyzed = true;
+    return 0;
   }
 
 
@@ -844,12 +1031,17 @@ namespace PFEM
   unsigned int
   FlowSolver<dim>::solve_linear_system()
   {
-    equilibrate_system();
+    // Reusing an LDLT factor needs the scaling it was computed with.
+    const bool reuse_factor = parameters.reuse_factorisation &&
+                              parameters.linear_solver == LinearSolverKind::direct &&
+                              parameters.direct_solver_package == "Eigen_LDLT" &&
+                              eigen && eigen->factorised;
+    equilibrate_system(/*recompute_scaling=*/!reuse_factor);
 
     unsigned int iterations = 0;
     if (parameters.linear_solver == LinearSolverKind::direct &&
         parameters.direct_solver_package.rfind("Eigen_", 0) == 0)
-      solve_with_eigen();
+      iterations = solve_with_eigen(reuse_factor);
     else if (parameters.linear_solver == LinearSolverKind::direct)
       {
         SolverControl                  control(1,
@@ -923,6 +1115,23 @@ namespace PFEM
 
 
   template <int dim>
+  void
+  FlowSolver<dim>::set_accumulated_strain(const std::vector<double> &vertex_strain)
+  {
+    const Triangulation<dim> &triangulation = dof_handler.get_triangulation();
+    cell_accumulated_strain.assign(triangulation.n_active_cells(), 0.);
+    for (const auto &cell : triangulation.active_cell_iterators())
+      {
+        double sum = 0.;
+        for (const unsigned int v : cell->vertex_indices())
+          sum += vertex_strain[cell->vertex_index(v)];
+        cell_accumulated_strain[cell->active_cell_index()] = sum / cell->n_vertices();
+      }
+  }
+
+
+
+  template <int dim>
   FlowSolveReport
   FlowSolver<dim>::solve()
   {
@@ -931,6 +1140,9 @@ namespace PFEM
       rheology.is_linear() ? 1 :
                              std::max(1u, parameters.max_nonlinear_iterations);
     Vector<double> old_values;
+    std::optional<AndersonAcceleration> anderson;
+    if (parameters.anderson_acceleration)
+      anderson.emplace(parameters.anderson_depth, is_velocity_dof);
 
     for (unsigned int k = 1; k <= max_iterations; ++k)
       {
@@ -992,10 +1204,13 @@ namespace PFEM
             report.converged = true;
             return report;
           }
+        if (anderson)
+          current_values = anderson->next_iterate(old_values, current_values);
       }
 
     std::ostringstream text;
-    text << "Picard iteration did not converge in " << max_iterations
+    text << (anderson ? "Anderson-accelerated " : "")
+         << "Picard iteration did not converge in " << max_iterations
          << " iterations (relative velocity change " << report.relative_change
          << " > " << parameters.nonlinear_tolerance << ")";
     report.failure = text.str();
@@ -1008,11 +1223,13 @@ namespace PFEM
   void
   FlowSolver<dim>::cell_strain_rate_and_viscosity(
     Vector<float> &strain_rate,
-    Vector<float> &viscosity) const
+    Vector<float> &viscosity,
+    Vector<float> &friction) const
   {
     const Triangulation<dim> &triangulation = dof_handler.get_triangulation();
     strain_rate.reinit(triangulation.n_active_cells());
     viscosity.reinit(triangulation.n_active_cells());
+    friction.reinit(triangulation.n_active_cells());
 
     FEValues<dim>       cell_values(mapping,
                               fe,
@@ -1042,6 +1259,22 @@ namespace PFEM
           }
         strain_rate[cell->active_cell_index()] = strain_rate_integral / measure;
         viscosity[cell->active_cell_index()]   = viscosity_integral / measure;
+
+        // The friction at the cell's mean strain rate and mean nodal
+        // pressure (the centroid value for P1 pressure).
+        RheologyInput input;
+        unsigned int  n_pressure = 0;
+        for (unsigned int i = 0; i < fe.n_dofs_per_cell(); ++i)
+          if (fe.system_to_component_index(i).first == dim)
+            {
+              input.pressure += local_solution[i];
+              ++n_pressure;
+            }
+        input.pressure /= n_pressure;
+        input.strain_rate = strain_rate_integral / measure;
+        if (!cell_accumulated_strain.empty())
+          input.accumulated_strain = cell_accumulated_strain[cell->active_cell_index()];
+        friction[cell->active_cell_index()] = rheology.friction_coefficient(input);
       }
   }
 

@@ -295,6 +295,12 @@ namespace PFEM
                         "1e-7",
                         Patterns::Double(0.),
                         "A step cut below this size stops the run [s].");
+      prm.declare_entry("Maximum steps",
+                        "0",
+                        Patterns::Integer(0),
+                        "Stop after this many steps, before the end time, "
+                        "with the summary of the state reached (0: no "
+                        "limit). For quick looks; --restart continues.");
       prm.declare_entry("Courant number",
                         "0.4",
                         Patterns::Double(0.),
@@ -339,6 +345,20 @@ namespace PFEM
                         "50",
                         Patterns::Integer(1),
                         "Picard iterations before the solve counts as failed.");
+      prm.declare_entry("Nonlinear solver",
+                        "Anderson",
+                        Patterns::Selection("Picard|Anderson"),
+                        "Picard: the next iterate is the solution of the "
+                        "system linearised at the last one. Anderson: the "
+                        "next iterate combines the last Picard solutions so "
+                        "that the linearised residual is least (same cost "
+                        "per iteration, far fewer iterations for plastic "
+                        "flow, where Picard contracts slowly).");
+      prm.declare_entry("Anderson depth",
+                        "5",
+                        Patterns::Integer(1, 50),
+                        "Number of previous iterates Anderson acceleration "
+                        "combines.");
       prm.declare_entry("Linear solver",
                         "direct",
                         Patterns::Selection("direct|iterative"),
@@ -353,6 +373,17 @@ namespace PFEM
                         "quasi-definite systems, i.e. P1-P1 with PSPG inertia "
                         "residual = false, or Taylor-Hood with finite bulk "
                         "modulus).");
+      prm.declare_entry("Reuse factorisation",
+                        "false",
+                        Patterns::Bool(),
+                        "Eigen_LDLT only: the second and later nonlinear "
+                        "iterations of a step solve with BiCGSTAB (to Linear "
+                        "tolerance, at most 20 iterations) preconditioned by "
+                        "the LDLT factor of an earlier iteration, and "
+                        "refactorise only when that fails. false: factorise "
+                        "every iteration. Measured on a 1.5 mm column: "
+                        "BiCGSTAB takes 8-20 iterations, which costs as much "
+                        "as a new factorisation (doc/benchmarks.md).");
       prm.declare_entry("Linear tolerance",
                         "1e-10",
                         Patterns::Double(0.),
@@ -396,7 +427,20 @@ namespace PFEM
                         "10",
                         Patterns::Integer(0),
                         "Print a progress line every this many steps "
-                        "(0: only the final summary).");
+                        "(0: only the final summary). Progress goes to "
+                        "stderr: in place on a terminal, else one line each.");
+      prm.declare_entry("Overwrite",
+                        "false",
+                        Patterns::Bool(),
+                        "Replace the results of an earlier run in Directory. "
+                        "false: a run refuses to start there (step-pfem "
+                        "--overwrite sets this to true).");
+      prm.declare_entry("Checkpoint interval",
+                        "500",
+                        Patterns::Integer(0),
+                        "Write checkpoint.bin every this many steps and at "
+                        "the end (0: never); step-pfem --restart continues "
+                        "from it.");
       prm.declare_entry("Timing",
                         "false",
                         Patterns::Bool(),
@@ -476,6 +520,7 @@ namespace PFEM
     time.end_time       = prm.get_double("End time");
     time.max_time_step  = prm.get_double("Maximum time step");
     time.min_time_step  = prm.get_double("Minimum time step");
+    time.max_steps      = prm.get_integer("Maximum steps");
     time.courant_number = prm.get_double("Courant number");
     time.on_failure     = (prm.get("On failure") == "stop") ?
                             FailurePolicy::stop :
@@ -491,10 +536,13 @@ namespace PFEM
     solver.pspg_inertia_residual    = prm.get_bool("PSPG inertia residual");
     solver.nonlinear_tolerance      = prm.get_double("Nonlinear tolerance");
     solver.max_nonlinear_iterations = prm.get_integer("Maximum nonlinear iterations");
+    solver.anderson_acceleration    = prm.get("Nonlinear solver") == "Anderson";
+    solver.anderson_depth           = prm.get_integer("Anderson depth");
     solver.linear_solver = (prm.get("Linear solver") == "iterative") ?
                              LinearSolverKind::iterative :
                              LinearSolverKind::direct;
     solver.direct_solver_package = prm.get("Direct solver package");
+    solver.reuse_factorisation   = prm.get_bool("Reuse factorisation");
     solver.linear_tolerance      = prm.get_double("Linear tolerance");
     solver.max_linear_iterations = prm.get_integer("Maximum linear iterations");
     solver.ilu_fill              = prm.get_integer("ILU fill");
@@ -508,6 +556,8 @@ namespace PFEM
     output.directory      = prm.get("Directory");
     output.vtu_interval   = prm.get_integer("VTU interval");
     output.print_interval = prm.get_integer("Print interval");
+    output.overwrite      = prm.get_bool("Overwrite");
+    output.checkpoint_interval = prm.get_integer("Checkpoint interval");
     output.timing         = prm.get_bool("Timing");
     prm.leave_subsection();
 
@@ -670,6 +720,9 @@ namespace PFEM
       {
         throw InputError(filename + ": " + e.what());
       }
+    std::ostringstream text;
+    prm.print_parameters(text, ParameterHandler::ShortPRM);
+    parameters.effective_parameters = text.str();
     return parameters;
   }
 } // namespace PFEM

@@ -21,6 +21,7 @@ namespace PFEM
                           const double          strain)
   {
     position.push_back(x);
+    initial_position.push_back(x);
     velocity.push_back(v);
     pressure.push_back(p);
     accumulated_strain.push_back(strain);
@@ -50,6 +51,7 @@ namespace PFEM
   ParticleCloud<dim>::remove(const std::vector<bool> &remove_flag)
   {
     erase_flagged(position, remove_flag);
+    erase_flagged(initial_position, remove_flag);
     erase_flagged(velocity, remove_flag);
     erase_flagged(pressure, remove_flag);
     erase_flagged(accumulated_strain, remove_flag);

@@ -181,6 +181,18 @@ namespace PFEM
 
 
 
+  double
+  MuIRheology::friction_coefficient(const RheologyInput &input) const
+  {
+    if (input.pressure <= 0.)
+      return mu_s;
+    const double I = std::sqrt(3.) * d * std::sqrt(rho_s / input.pressure) *
+                     std::max(input.strain_rate, 0.);
+    return mu_s + (mu_2 - mu_s) * I / (I + i0);
+  }
+
+
+
   BinghamRheology::BinghamRheology(const double          plastic_viscosity,
                                    const double          yield_stress,
                                    const Regularisation &regularisation)

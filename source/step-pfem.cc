@@ -20,6 +20,7 @@
 
 #include <deal.II/numerics/data_out.h>
 
+#include <pfem/checkpoint.h>
 #include <pfem/csv_writer.h>
 #include <pfem/flow_solver.h>
 #include <pfem/mesh.h>
@@ -35,6 +36,8 @@
 #include <iomanip>
 #include <iostream>
 #include <limits>
+
+#include <unistd.h>
 
 namespace PFEM
 {
@@ -70,6 +73,16 @@ namespace PFEM
   }
 
 
+  // @sect3{Command-line options}
+  //
+  // What the command line says about a run, beyond its parameters.
+  struct RunOptions
+  {
+    bool quiet   = false; ///< no progress lines
+    bool restart = false; ///< continue from the checkpoint of the directory
+  };
+
+
   // @sect3{The PFEMProblem class}
   //
   // The class holds the particles (the only state that survives a step), the
@@ -78,7 +91,7 @@ namespace PFEM
   class PFEMProblem
   {
   public:
-    explicit PFEMProblem(const Parameters &parameters);
+    PFEMProblem(const Parameters &parameters, const RunOptions &options);
 
     /// Runs the scene; returns false if a check of Checks/Bounds failed.
     bool
@@ -95,6 +108,8 @@ namespace PFEM
     would_invert(const double dt) const;
     double
     stable_time_step() const;
+    void
+    accumulate_strain(const double dt);
     void
     move_particles(const double dt);
     void
@@ -116,20 +131,32 @@ namespace PFEM
     double
     kinetic_energy() const;
     double
+    max_displacement() const;
+    double
     hydrostatic_pressure_error() const;
     unsigned int
     n_isolated_material() const;
 
     void
+    prepare_output_directory() const;
+    void
     open_output_files();
+    void
+    save_checkpoint() const;
+    void
+    load_checkpoint();
     void
     write_vtu();
     void
-    print_progress(const FlowSolveReport &report) const;
+    print_progress(const FlowSolveReport &report);
+    /// Ends an in-place progress line before other output.
+    void
+    end_progress_line();
     bool
     write_final_summary();
 
     const Parameters               &parameters;
+    const RunOptions                options;
     const double                    h;
     const Tensor<1, dim>            gravity;
     const std::unique_ptr<Rheology> rheology;
@@ -157,6 +184,10 @@ namespace PFEM
     std::vector<std::pair<double, std::string>> vtu_records;
     TimerOutput                               timer;
     std::chrono::steady_clock::time_point     start_time;
+    double                                    start_simulated_time = 0.;
+    unsigned long long time_series_bytes_at_checkpoint = 0;
+    const bool progress_in_place = isatty(STDERR_FILENO);
+    bool       progress_line_open = false;
   };
 
 
@@ -164,8 +195,9 @@ namespace PFEM
   //
   // Gravity points in -y. The rheology is created by name from the
   // parameters; the flow solver only sees the Rheology interface.
-  PFEMProblem::PFEMProblem(const Parameters &parameters)
+  PFEMProblem::PFEMProblem(const Parameters &parameters, const RunOptions &options)
     : parameters(parameters)
+    , options(options)
     , h(parameters.remeshing.particle_spacing)
     , gravity(Tensor<1, dim>({0., -parameters.material.gravity}))
     , rheology(create_rheology(parameters.material))
@@ -267,6 +299,13 @@ namespace PFEM
           vertex_pressure[v] = particles.pressure[mesh.particle_of_vertex[v]];
         }
       flow_solver.set_previous_state(vertex_velocity, vertex_pressure);
+      if (rheology->uses_accumulated_strain())
+        {
+          std::vector<double> vertex_strain(n_vertices);
+          for (unsigned int v = 0; v < n_vertices; ++v)
+            vertex_strain[v] = particles.accumulated_strain[mesh.particle_of_vertex[v]];
+          flow_solver.set_accumulated_strain(vertex_strain);
+        }
     }
 
     const FlowSolveReport report = flow_solver.solve();
@@ -308,6 +347,31 @@ namespace PFEM
 
   // @sect3{Step 4: moving the particles}
   //
+  // A law with dilatancy reads the accumulated deviatoric shear strain of
+  // the particles: each particle adds dt times the effective strain rate at
+  // its vertex (the area-weighted mean of the cells around it).
+  void
+  PFEMProblem::accumulate_strain(const double dt)
+  {
+    Vector<float> cell_rate, cell_viscosity, cell_friction;
+    flow_solver.cell_strain_rate_and_viscosity(cell_rate, cell_viscosity, cell_friction);
+    std::vector<double> rate_integral(mesh.particle_of_vertex.size(), 0.);
+    std::vector<double> area(mesh.particle_of_vertex.size(), 0.);
+    for (const auto &cell : mesh.triangulation.active_cell_iterators())
+      for (const unsigned int v : cell->vertex_indices())
+        {
+          rate_integral[cell->vertex_index(v)] +=
+            cell->measure() * cell_rate[cell->active_cell_index()];
+          area[cell->vertex_index(v)] += cell->measure();
+        }
+    for (unsigned int v = 0; v < area.size(); ++v)
+      if (area[v] > 0.)
+        particles.accumulated_strain[mesh.particle_of_vertex[v]] +=
+          dt * rate_integral[v] / area[v];
+  }
+
+
+
   // Particles in the mesh take the velocity and pressure of their vertex and
   // move with it. Isolated material particles fly ballistically under
   // gravity. Wall particles move with their prescribed velocity: zero, but
@@ -366,6 +430,8 @@ namespace PFEM
           if (particles.position[a].distance(particles.position[b]) < r_remove)
             {
               particles.position[a] = 0.5 * (particles.position[a] + particles.position[b]);
+              particles.initial_position[a] =
+                0.5 * (particles.initial_position[a] + particles.initial_position[b]);
               particles.velocity[a] = 0.5 * (particles.velocity[a] + particles.velocity[b]);
               particles.pressure[a] = 0.5 * (particles.pressure[a] + particles.pressure[b]);
               particles.accumulated_strain[a] =
@@ -483,6 +549,20 @@ namespace PFEM
     for (unsigned int b = 0; b < deposit.surface.size(); ++b)
       if (deposit.surface[b] > -std::numeric_limits<double>::max())
         profile.write_row({b * h, deposit.surface[b]});
+    profile.finish();
+  }
+
+
+  // The largest distance of a material particle from where it started (or
+  // was inserted): the creep of a column that should stay at rest.
+  double
+  PFEMProblem::max_displacement() const
+  {
+    double d = 0.;
+    for (unsigned int i = 0; i < particles.size(); ++i)
+      if (!particles.is_wall(i))
+        d = std::max(d, particles.position[i].distance(particles.initial_position[i]));
+    return d;
   }
 
 
@@ -544,15 +624,60 @@ namespace PFEM
   //
   // time_series.csv gets one row per step; summary.csv is written at the end;
   // ParaView files every few steps, with a .pvd index of their times.
+  namespace
+  {
+    /// The files a run writes into its output directory.
+    bool
+    is_result_file(const std::string &name)
+    {
+      for (const char *result : {"time_series.csv", "time_series.csv.part", "summary.csv",
+                                 "profile.csv", "timing.csv", "checkpoint.bin", "solution.pvd",
+                                 "parameters.prm"})
+        if (name == result)
+          return true;
+      return name.rfind("solution-", 0) == 0 && name.size() > 4 &&
+             name.substr(name.size() - 4) == ".vtu";
+    }
+  } // namespace
+
+
+  // A directory that holds another run's results is not mixed into: the run
+  // refuses to start unless told to overwrite (its old results are then
+  // removed) or to restart (continue them).
+  void
+  PFEMProblem::prepare_output_directory() const
+  {
+    namespace fs = std::filesystem;
+    const std::string &directory = parameters.output.directory;
+    std::error_code    error;
+    fs::create_directories(directory, error);
+    if (error || !fs::is_directory(directory))
+      throw InputError("Output/Directory: cannot create '" + directory +
+                       "': " + (error ? error.message() : "not a directory"));
+    if (access(directory.c_str(), W_OK) != 0)
+      throw InputError("Output/Directory: '" + directory + "' is not writable");
+    if (options.restart)
+      return;
+
+    std::vector<fs::path> old_results;
+    for (const auto &entry : fs::directory_iterator(directory, error))
+      if (is_result_file(entry.path().filename().string()))
+        old_results.push_back(entry.path());
+    if (!old_results.empty() && !parameters.output.overwrite)
+      throw InputError("Output/Directory: '" + directory +
+                       "' holds the results of another run; choose another "
+                       "directory, or pass --overwrite (Output/Overwrite = true) "
+                       "to replace them, or --restart to continue them");
+    for (const auto &file : old_results)
+      fs::remove(file, error);
+  }
+
+
   void
   PFEMProblem::open_output_files()
   {
-    std::error_code error;
-    std::filesystem::create_directories(parameters.output.directory, error);
-    if (error)
-      throw InputError("Output/Directory: cannot create '" + parameters.output.directory +
-                       "': " + error.message());
-    time_series.open(parameters.output.directory + "/time_series.csv",
+    prepare_output_directory();
+    const std::vector<std::string> columns =
                      {"step",
                       "time_s",
                       "dt_s",
@@ -568,7 +693,67 @@ namespace PFEM
                       "removed",
                       "isolated",
                       "front_x_m",
-                      "height_at_wall_m"});
+                      "height_at_wall_m"};
+    const std::string file = parameters.output.directory + "/time_series.csv";
+    if (options.restart)
+      {
+        std::filesystem::remove(parameters.output.directory + "/summary.csv");
+        time_series.reopen(file, columns, time_series_bytes_at_checkpoint);
+      }
+    else
+      time_series.open(file, columns);
+
+    // The parameters as used, to repeat the run or plot its results.
+    const std::string used = parameters.output.directory + "/parameters.prm";
+    {
+      std::ofstream out(used + ".tmp");
+      out << "# The parameters of this run, as step-pfem used them (run it "
+             "again with\n# step-pfem parameters.prm --overwrite).\n"
+          << parameters.effective_parameters;
+      if (!out)
+        throw InputError("Output/Directory: cannot write '" + used + "'");
+    }
+    std::filesystem::rename(used + ".tmp", used);
+  }
+
+
+  // @sect3{Checkpoints}
+  //
+  // The particles are the only state that survives a step, so a checkpoint
+  // holds them, the clock and the counters. A continued run rebuilds the mesh
+  // from them exactly as the uninterrupted run did, and gives the same
+  // results.
+  void
+  PFEMProblem::save_checkpoint() const
+  {
+    RunState state;
+    state.time              = time;
+    state.step              = step;
+    state.step_cuts         = step_cuts;
+    state.total_picard      = total_picard;
+    state.inserted          = inserted;
+    state.removed           = removed;
+    state.initial_area      = initial_area;
+    state.time_series_bytes = const_cast<CsvWriter &>(time_series).size();
+    state.vtu_records       = vtu_records;
+    PFEM::save_checkpoint(parameters.output.directory + "/checkpoint.bin", state, particles);
+  }
+
+
+  void
+  PFEMProblem::load_checkpoint()
+  {
+    RunState state;
+    PFEM::load_checkpoint(parameters.output.directory + "/checkpoint.bin", state, particles);
+    time                            = state.time;
+    step                            = state.step;
+    step_cuts                       = state.step_cuts;
+    total_picard                    = state.total_picard;
+    inserted                        = state.inserted;
+    removed                         = state.removed;
+    initial_area                    = state.initial_area;
+    time_series_bytes_at_checkpoint = state.time_series_bytes;
+    vtu_records                     = state.vtu_records;
   }
 
 
@@ -576,8 +761,8 @@ namespace PFEM
   PFEMProblem::write_vtu()
   {
     TimerOutput::Scope t(timer, "5 output");
-    Vector<float> strain_rate, viscosity;
-    flow_solver.cell_strain_rate_and_viscosity(strain_rate, viscosity);
+    Vector<float> strain_rate, viscosity, friction;
+    flow_solver.cell_strain_rate_and_viscosity(strain_rate, viscosity, friction);
 
     std::vector<std::string> names(dim, "velocity");
     names.emplace_back("pressure");
@@ -591,6 +776,7 @@ namespace PFEM
     data_out.add_data_vector(solution, names, DataOut<dim>::type_dof_data, interpretation);
     data_out.add_data_vector(strain_rate, "strain_rate");
     data_out.add_data_vector(viscosity, "viscosity");
+    data_out.add_data_vector(friction, "friction_b1");
     data_out.build_patches(flow_solver.get_mapping());
     // zlib's best compression is the default; fast compression writes the
     // same data several times faster (measured, doc/benchmarks.md).
@@ -600,24 +786,81 @@ namespace PFEM
 
     std::ostringstream name;
     name << "solution-" << std::setw(5) << std::setfill('0') << step << ".vtu";
-    std::ofstream file(parameters.output.directory + "/" + name.str());
-    data_out.write_vtu(file);
+    const std::string directory = parameters.output.directory + "/";
+    {
+      std::ofstream file(directory + name.str() + ".tmp");
+      data_out.write_vtu(file);
+    }
+    std::filesystem::rename(directory + name.str() + ".tmp", directory + name.str());
 
     vtu_records.emplace_back(time, name.str());
-    std::ofstream pvd(parameters.output.directory + "/solution.pvd");
-    DataOutBase::write_pvd_record(pvd, vtu_records);
+    {
+      std::ofstream pvd(directory + "solution.pvd.tmp");
+      DataOutBase::write_pvd_record(pvd, vtu_records);
+    }
+    std::filesystem::rename(directory + "solution.pvd.tmp", directory + "solution.pvd");
+  }
+
+
+  namespace
+  {
+    std::string
+    format_duration(const double seconds)
+    {
+      if (!std::isfinite(seconds))
+        return "?";
+      const long         s = std::lround(seconds);
+      std::ostringstream text;
+      if (s >= 3600)
+        text << s / 3600 << "h" << std::setw(2) << std::setfill('0') << (s % 3600) / 60 << "m";
+      else if (s >= 60)
+        text << s / 60 << "m" << std::setw(2) << std::setfill('0') << s % 60 << "s";
+      else
+        text << s << "s";
+      return text.str();
+    }
+  } // namespace
+
+
+  // One line per reporting interval on stderr (stdout keeps the results and
+  // stays deterministic): time, t/tau_c for a column, step, dt, nonlinear
+  // iterations, particles, and the remaining wall time at the mean rate so
+  // far. On a terminal the line is rewritten in place.
+  void
+  PFEMProblem::print_progress(const FlowSolveReport &report)
+  {
+    if (options.quiet)
+      return;
+    const double elapsed =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
+    const double end_time  = parameters.time.end_time;
+    const double remaining = elapsed * (end_time - time) / (time - start_simulated_time);
+
+    std::ostringstream line;
+    line << "step " << step << "  t = " << std::fixed << std::setprecision(4) << time << " s";
+    if (parameters.scene.normalised_end_time > 0.)
+      line << " (t/tau_c " << std::setprecision(2)
+           << time / std::sqrt(parameters.scene.block_height / parameters.material.gravity)
+           << ")";
+    line << "  dt " << std::scientific << std::setprecision(2) << dt << "  iterations "
+         << report.nonlinear_iterations << "  particles " << particles.size() << "  |v|max "
+         << max_particle_speed() << "  ETA " << format_duration(remaining);
+    if (progress_in_place)
+      {
+        std::cerr << '\r' << line.str() << "\033[K" << std::flush;
+        progress_line_open = true;
+      }
+    else
+      std::cerr << line.str() << std::endl;
   }
 
 
   void
-  PFEMProblem::print_progress(const FlowSolveReport &report) const
+  PFEMProblem::end_progress_line()
   {
-    std::cout << "step " << std::setw(5) << step << "  t = " << std::setprecision(4)
-              << std::fixed << time << " s  dt = " << std::scientific
-              << std::setprecision(3) << dt << "  particles " << particles.size()
-              << "  cells " << mesh.triangulation.n_active_cells() << "  iterations "
-              << report.nonlinear_iterations << "  |v|max " << std::setprecision(3)
-              << max_particle_speed() << std::defaultfloat << std::endl;
+    if (progress_line_open)
+      std::cerr << std::endl;
+    progress_line_open = false;
   }
 
 
@@ -634,6 +877,8 @@ namespace PFEM
 
     // Everything but the wall time is also printed, for the tests. The front
     // of a dam break and the runout of a collapse are the same measure.
+    end_progress_line();
+    time_series.finish();
     const Deposit deposit = measure_deposit();
     std::vector<std::pair<std::string, std::string>> rows = {
       {"steps", std::to_string(step)},
@@ -653,7 +898,8 @@ namespace PFEM
       {"l_inf_m", number(deposit.runout)},
       {"h_inf_m", number(deposit.height)},
       {"max_velocity_m_s", number(max_particle_speed())},
-      {"kinetic_energy_J_m", number(kinetic_energy())}};
+      {"kinetic_energy_J_m", number(kinetic_energy())},
+      {"max_displacement_m", number(max_displacement())}};
     if (block_fills_tank(parameters.scene, h))
       rows.emplace_back("hydrostatic_pressure_error_rel", number(hydrostatic_pressure_error()));
 
@@ -690,17 +936,29 @@ namespace PFEM
   PFEMProblem::run()
   {
     start_time = std::chrono::steady_clock::now();
+    if (options.restart)
+      load_checkpoint();
+    else
+      create_tank_scene(parameters, particles);
     open_output_files();
-    create_tank_scene(parameters, particles);
     remesh();
-    initial_area = mesh.area;
+    if (!options.restart)
+      initial_area = mesh.area;
+    start_simulated_time = time;
     std::cout << "pfem: " << particles.n_material() << " material and "
               << particles.size() - particles.n_material() << " wall particles, "
-              << mesh.triangulation.n_active_cells() << " cells, area " << initial_area
-              << " m^2" << std::endl;
+              << mesh.triangulation.n_active_cells() << " cells, area " << mesh.area
+              << " m^2";
+    if (options.restart)
+      std::cout << ", continued from step " << step << " at t = " << time << " s";
+    std::cout << std::endl;
 
-    const double end_time = parameters.time.end_time;
-    while (time < end_time * (1. - 1e-12))
+    const double       end_time       = parameters.time.end_time;
+    const unsigned int last_step      = parameters.time.max_steps > 0 ?
+                                          parameters.time.max_steps :
+                                          std::numeric_limits<unsigned int>::max();
+    const unsigned int checkpoint_every = parameters.output.checkpoint_interval;
+    while (time < end_time * (1. - 1e-12) && step < last_step)
       {
         dt = std::min(stable_time_step(), end_time - time);
 
@@ -718,6 +976,7 @@ namespace PFEM
             std::ostringstream message;
             message << "step " << step + 1 << " at t = " << time << " s, dt = " << dt
                     << " s: " << failure;
+            end_progress_line();
             if (parameters.time.on_failure == FailurePolicy::stop ||
                 dt / 2. < parameters.time.min_time_step)
               throw NumericalFailure(message.str() + "; stopping");
@@ -728,6 +987,8 @@ namespace PFEM
           }
 
         total_picard += report.nonlinear_iterations;
+        if (rheology->uses_accumulated_strain())
+          accumulate_strain(dt);
         move_particles(dt);
         time += dt;
         ++step;
@@ -763,7 +1024,11 @@ namespace PFEM
         if (parameters.output.print_interval > 0 &&
             step % parameters.output.print_interval == 0)
           print_progress(report);
+        if (checkpoint_every > 0 && step % checkpoint_every == 0)
+          save_checkpoint();
       }
+    if (checkpoint_every > 0)
+      save_checkpoint();
     return write_final_summary();
   }
 } // namespace PFEM
@@ -778,7 +1043,8 @@ main(int argc, char **argv)
 {
   dealii::Utilities::MPI::MPI_InitFinalize mpi(argc, argv, 1);
   const std::string usage =
-    "usage: step-pfem scene.prm [--set \"Section/Entry=value\"]...";
+    "usage: step-pfem scene.prm [--set \"Section/Entry=value\"]... [--overwrite] "
+    "[--restart] [--quiet]";
   if (argc == 2 && (std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h"))
     {
       std::cout << usage << "\n       step-pfem --print-parameters | --describe-parameters"
@@ -787,6 +1053,10 @@ main(int argc, char **argv)
                 << "--print-parameters writes a parameter file with every entry, its "
                 << "default and documentation; --describe-parameters gives the allowed "
                 << "values (both in doc/parameters.md).\n"
+                << "--set overrides one entry (repeatable); --overwrite replaces the "
+                << "results of an earlier run in the output directory; --restart "
+                << "continues the run from the checkpoint there; --quiet prints no "
+                << "progress (progress lines go to stderr).\n"
                 << "Exit codes: 0 success, 1 bad input, 2 bad command line, "
                 << "3 numerical failure, 4 a check of Checks/Bounds failed." << std::endl;
       return 0;
@@ -802,14 +1072,24 @@ main(int argc, char **argv)
                              dealii::ParameterHandler::Description);
       return 0;
     }
-  // step-pfem scene.prm [--set "Section/Entry=value"]...
+  // step-pfem scene.prm [--set "Section/Entry=value"]... [--overwrite]
+  //           [--restart] [--quiet]
   std::vector<std::string> overrides;
+  PFEM::RunOptions         options;
   bool                     well_formed = argc >= 2 && argv[1][0] != '-';
-  for (int i = 2; well_formed && i < argc; i += 2)
+  for (int i = 2; well_formed && i < argc; ++i)
     {
-      well_formed = (std::string(argv[i]) == "--set" && i + 1 < argc);
-      if (well_formed)
-        overrides.emplace_back(argv[i + 1]);
+      const std::string argument = argv[i];
+      if (argument == "--set" && i + 1 < argc)
+        overrides.emplace_back(argv[++i]);
+      else if (argument == "--overwrite")
+        overrides.emplace_back("Output/Overwrite=true");
+      else if (argument == "--restart")
+        options.restart = true;
+      else if (argument == "--quiet")
+        options.quiet = true;
+      else
+        well_formed = false;
     }
   if (!well_formed)
     {
@@ -819,7 +1099,7 @@ main(int argc, char **argv)
   try
     {
       const PFEM::Parameters parameters = PFEM::read_parameters(argv[1], overrides);
-      PFEM::PFEMProblem      problem(parameters);
+      PFEM::PFEMProblem      problem(parameters, options);
       if (!problem.run())
         {
           std::cerr << "step-pfem: a check of Checks/Bounds failed" << std::endl;

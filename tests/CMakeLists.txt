@@ -37,6 +37,7 @@ add_test(NAME step_pfem_set_override
   COMMAND step-pfem ${CMAKE_CURRENT_SOURCE_DIR}/hydrostatic_column.prm
           --set "Time stepping/End time=0.003" --set "Output/Directory=set_override"
           --set "Output/Print interval=0" --set "Checks/Bounds=steps >= 3; steps <= 3"
+          --overwrite
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 pfem_expect_failure(step_pfem_set_bad_value
   "--set 'Remeshing/Alpha=abc': The string <abc> does not match"
@@ -44,3 +45,10 @@ pfem_expect_failure(step_pfem_set_bad_value
 pfem_expect_failure(step_pfem_set_unknown_entry
   "--set 'Remeshing/Alpah=1.3'"
   ${CMAKE_CURRENT_SOURCE_DIR}/hydrostatic_column.prm --set Remeshing/Alpah=1.3)
+
+# Refusal to mix two runs' results, bit-identical restart, progress on stderr.
+add_test(NAME step_pfem_run_control
+  COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/run_control.sh $<TARGET_FILE:step-pfem>
+          ${CMAKE_CURRENT_SOURCE_DIR}/dam_break_short.prm
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control)
+file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control)

@@ -49,6 +49,9 @@ namespace
     parameters.pspg_inertia_residual    = true;
     parameters.nonlinear_tolerance      = 1e-8;
     parameters.max_nonlinear_iterations = 20;
+    parameters.anderson_acceleration    = false;
+    parameters.anderson_depth           = 5;
+    parameters.reuse_factorisation      = false;
     parameters.linear_solver            = LinearSolverKind::direct;
     parameters.direct_solver_package    = "Amesos_Klu";
     parameters.linear_tolerance         = 1e-10;
@@ -404,7 +407,8 @@ namespace
     solver.extract_vertex_values(state.velocity, state.pressure);
 
     Vector<float> cell_strain_rate, cell_viscosity;
-    solver.cell_strain_rate_and_viscosity(cell_strain_rate, cell_viscosity);
+    Vector<float> cell_friction;
+    solver.cell_strain_rate_and_viscosity(cell_strain_rate, cell_viscosity, cell_friction);
     if (std::abs(cell_viscosity.linfty_norm() - viscosity) > 1e-6 * viscosity)
       deallog << "wrong cell viscosity " << cell_viscosity.linfty_norm()
               << std::endl;

@@ -99,6 +99,11 @@ namespace PFEM
     set_previous_state(const std::vector<Tensor<1, dim>> &vertex_velocity,
                        const std::vector<double>         &vertex_pressure);
 
+    /// Accumulated shear strain at the vertices (only for laws that read
+    /// it); each cell uses the mean of its vertices. Call after setup().
+    void
+    set_accumulated_strain(const std::vector<double> &vertex_strain);
+
     FlowSolveReport
     solve();
 
@@ -107,11 +112,13 @@ namespace PFEM
     extract_vertex_values(std::vector<Tensor<1, dim>> &vertex_velocity,
                           std::vector<double>         &vertex_pressure) const;
 
-    /// Per active cell: mean effective strain rate and viscosity of the
-    /// last iterate (for output and for the particle state).
+    /// Per active cell: mean effective strain rate, viscosity and friction
+    /// coefficient of the last iterate (for output and for the particle
+    /// state).
     void
     cell_strain_rate_and_viscosity(Vector<float> &strain_rate,
-                                   Vector<float> &viscosity) const;
+                                   Vector<float> &viscosity,
+                                   Vector<float> &friction) const;
 
     const DoFHandler<dim> &
     get_dof_handler() const
@@ -145,8 +152,10 @@ namespace PFEM
     /// Eigen's direct solvers (Direct solver package = Eigen_*).
     struct EigenSolvers;
     std::unique_ptr<EigenSolvers> eigen;
-    void
-    solve_with_eigen();
+    /// Returns the BiCGSTAB iterations if an earlier factor was reused
+    /// (reuse_factor and one exists), else 0.
+    unsigned int
+    solve_with_eigen(const bool reuse_factor);
 
     /// rho/dt if the PSPG residual includes the inertia term, else 0.
     double
@@ -209,9 +218,10 @@ namespace PFEM
     void
     add_cell_to_system();
 
-    /// Symmetric diagonal scaling of the system before the solve.
+    /// Symmetric diagonal scaling of the system before the solve; with
+    /// recompute_scaling false, the scaling of the last solve is applied.
     void
-    equilibrate_system();
+    equilibrate_system(const bool recompute_scaling);
 
     /// ||v_new - v_old|| / ||v_new|| over the velocity DoFs.
     double
@@ -244,6 +254,9 @@ namespace PFEM
     Vector<double> previous_values;
 
     std::vector<bool> is_velocity_dof;
+
+    /// Mean accumulated strain of each cell's vertices (empty: zero).
+    std::vector<double> cell_accumulated_strain;
 
     /// The diagonal scaling of the last linear solve.
     TrilinosWrappers::MPI::Vector dof_scaling;

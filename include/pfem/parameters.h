@@ -124,6 +124,7 @@ namespace PFEM
       double        end_time;
       double        max_time_step;
       double        min_time_step;
+      unsigned int  max_steps; ///< 0: no limit
       double        courant_number;
       FailurePolicy on_failure;
     } time;
@@ -136,8 +137,11 @@ namespace PFEM
       bool             pspg_inertia_residual; ///< rho/dt (v - v_n) in R
       double           nonlinear_tolerance;
       unsigned int     max_nonlinear_iterations;
+      bool             anderson_acceleration; ///< else plain Picard
+      unsigned int     anderson_depth;        ///< iterates kept by Anderson
       LinearSolverKind linear_solver;
       std::string      direct_solver_package;
+      bool             reuse_factorisation; ///< Eigen_LDLT: see parameters.cc
       double           linear_tolerance;
       unsigned int     max_linear_iterations;
       unsigned int     ilu_fill;
@@ -148,6 +152,8 @@ namespace PFEM
       std::string  directory;
       unsigned int vtu_interval; ///< 0: no ParaView output
       unsigned int print_interval;
+      bool         overwrite;           ///< replace an earlier run's results
+      unsigned int checkpoint_interval; ///< 0: no checkpoints
       bool         timing;       ///< write timing.csv with wall times per phase
     } output;
 
@@ -160,6 +166,10 @@ namespace PFEM
       double      limit;
     };
     std::vector<Bound> checks;
+
+    /// Every entry as used (file and overrides applied), in .prm syntax;
+    /// a run writes it to parameters.prm in its output directory.
+    std::string effective_parameters;
 
     /// Declare every entry with its default, pattern and documentation.
     static void declare(ParameterHandler &prm);

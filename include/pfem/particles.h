@@ -29,6 +29,7 @@ namespace PFEM
     std::vector<Tensor<1, dim>> velocity;
     std::vector<double>         pressure;
     std::vector<double>         accumulated_strain; ///< deviatoric shear strain
+    std::vector<Point<dim>>     initial_position; ///< where it started (or was inserted)
     std::vector<ParticleKind>   kind;
     std::vector<unsigned int>   id; ///< stable over the whole run
 

@@ -54,6 +54,23 @@ namespace PFEM
 
     virtual std::string
     name() const = 0;
+
+    /// The friction coefficient of the law at a point (b1, or mu(I)), for
+    /// output; 0 for laws without one.
+    virtual double
+    friction_coefficient(const RheologyInput &) const
+    {
+      return 0.;
+    }
+
+    /// True if the law reads RheologyInput::accumulated_strain; the step
+    /// program then integrates it on the particles (else it does not pay
+    /// for it).
+    virtual bool
+    uses_accumulated_strain() const
+    {
+      return false;
+    }
   };
 
   /// A Newtonian fluid: constant viscosity.
@@ -150,6 +167,12 @@ namespace PFEM
       return "flow formulation";
     }
 
+    double
+    friction_coefficient(const RheologyInput &) const override
+    {
+      return b1;
+    }
+
   protected:
     Strength
     strength(const RheologyInput &input) const override;
@@ -178,6 +201,18 @@ namespace PFEM
     double
     friction(const double strain_rate, const double accumulated_strain) const;
 
+    double
+    friction_coefficient(const RheologyInput &input) const override
+    {
+      return friction(input.strain_rate, input.accumulated_strain);
+    }
+
+    bool
+    uses_accumulated_strain() const override
+    {
+      return dilatancy;
+    }
+
   protected:
     Strength
     strength(const RheologyInput &input) const override;
@@ -203,6 +238,9 @@ namespace PFEM
     {
       return "mu(I)";
     }
+
+    double
+    friction_coefficient(const RheologyInput &input) const override;
 
   protected:
     Strength

@@ -1,0 +1,67 @@
+#!/usr/bin/python3
+"""The calibration cases: tests 1-3 of both materials with both granular laws.
+
+Runs the 12 collapses with contrib/validate_columns.py (in parallel, runs with
+a summary.csv already in --out are not repeated) and writes
+  doc/calibration_results.csv  one row per material, test and law;
+  doc/calibration.md           the table with the measured deposits, the %
+                               errors and the targets of issue 3.
+Usage: contrib/calibrate.py [--jobs N] [--build DIR] [--out DIR]
+"""
+import argparse
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import validate_columns  # noqa: E402
+
+ROOT = validate_columns.ROOT
+LAWS = [("flow_formulation", []),
+        ("strain_rate_dependent", ["Material/Rheology=strain-rate dependent"])]
+SCENES = [os.path.join(ROOT, "prm", "column_collapse", "%s_test%02d.prm" % (m, t))
+          for t in (1, 2, 3) for m in ("kcl", "al2o3")]
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--jobs", type=int, default=os.cpu_count())
+    parser.add_argument("--build", default=os.path.join(ROOT, "build"))
+    parser.add_argument("--out", default=os.path.join(ROOT, "runs", "calibration"))
+    args = parser.parse_args()
+
+    rows = []
+    for label, overrides in LAWS:
+        rows += validate_columns.run_all(SCENES, label, overrides, args.jobs, args.build,
+                                         args.out, rerun=False)
+    validate_columns.write_csv(rows, os.path.join(ROOT, "doc", "calibration_results.csv"))
+
+    def target(row):
+        test = int(row["scene"][-2:])
+        if row["label"] == "strain_rate_dependent" or test == 1:
+            ok = row["l_inf_error_pct"] and max(abs(float(row["l_inf_error_pct"])),
+                                                abs(float(row["h_inf_error_pct"]))) <= 5
+            return "within 5%: " + ("yes" if ok else "NO")
+        return "(no target)"
+
+    lines = ["# Calibration cases", "",
+             "Tests 1-3 of each material with the published constants (not re-tuned), "
+             "h = 1.5 mm, dt_max = 1e-4 s, t/tau_c = 4, door removed at t = 0. "
+             "Written by `contrib/calibrate.py`; the runs are in `%s`." %
+             os.path.relpath(args.out, ROOT), "",
+             "| law | scene | a_i | l_inf [mm] | measured | error | h_inf [mm] | measured | error "
+             "| volume change | steps | wall time [s] | target |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append("| %s | %s | %s | %s | %s | %s%% | %s | %s | %s%% | %s%% | %s | %s | %s |" % (
+            r["label"], r["scene"], r["a_i"], r["l_inf_mm"], r["l_inf_measured_mm"],
+            r["l_inf_error_pct"], r["h_inf_mm"], r["h_inf_measured_mm"], r["h_inf_error_pct"],
+            r["volume_change_pct"], r["steps"], r["wall_time_s"],
+            target(r) if r["outcome"] == "ok" else r["outcome"]))
+    with open(os.path.join(ROOT, "doc", "calibration.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    print("wrote doc/calibration_results.csv and doc/calibration.md")
+    return 0 if all(r["outcome"] == "ok" for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,189 @@
+#!/usr/bin/python3
+"""Run column collapse scenes (in parallel) and write one validation table.
+
+Every scene runs through step-pfem into <out>/<label>/<scene>/. The table has,
+per scene: a_i, the simulated l_inf and h_inf, the measured values where
+contrib/data/calibration_results.csv has them, the % errors, the volume change,
+steps, step cuts, nonlinear iterations and the wall time.
+
+Usage:
+  contrib/validate_columns.py [--jobs N] [--build DIR] [--out DIR] [--label L]
+                              [--set Section/Entry=value]... [--table FILE.md]
+                              [--csv FILE.csv] [--rerun] SCENE.prm...
+
+Unless --no-plots: contrib/plot_run.py draws deposit.png and history.png in
+every run directory, and (with --csv) runout against a_i next to the table.
+
+Example (tests 1-3 of KCl on both cores):
+  contrib/validate_columns.py prm/column_collapse/kcl_test0[123].prm
+A scene whose summary.csv exists is not run again unless --rerun is given.
+"""
+import argparse
+import concurrent.futures
+import csv
+import os
+import re
+import subprocess
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+COLUMNS = ["scene", "label", "a_i", "l_inf_mm", "h_inf_mm", "l_inf_measured_mm",
+           "h_inf_measured_mm", "l_inf_error_pct", "h_inf_error_pct",
+           "volume_change_pct", "steps", "step_cuts", "nonlinear_iterations",
+           "wall_time_s", "outcome"]
+
+
+def read_csv(path):
+    with open(path) as f:
+        return list(csv.DictReader(line for line in f if not line.startswith("#")))
+
+
+def measured_deposits():
+    """{(material, test): (l_inf_mm, h_inf_mm)} of the calibration experiments."""
+    rows = read_csv(os.path.join(ROOT, "contrib", "data", "calibration_results.csv"))
+    return {(r["material"].lower(), int(r["test"])): (float(r["l_inf_mm"]), float(r["h_inf_mm"]))
+            for r in rows}
+
+
+def scene_entry(prm_text, name):
+    match = re.search(r"^\s*set\s+" + re.escape(name) + r"\s*=\s*(\S+)", prm_text, re.M)
+    return float(match.group(1)) if match else None
+
+
+def aspect_ratio(prm_file, overrides):
+    text = open(prm_file).read()
+    width, height = scene_entry(text, "Block width"), scene_entry(text, "Block height")
+    for o in overrides:
+        key, _, value = o.partition("=")
+        if key == "Scene/Block width":
+            width = float(value)
+        if key == "Scene/Block height":
+            height = float(value)
+    return height / width if width and height else float("nan")
+
+
+def run_scene(binary, prm_file, directory, overrides, rerun):
+    """Run one scene unless its summary exists; return (outcome, summary dict)."""
+    summary_file = os.path.join(directory, "summary.csv")
+    if rerun or not os.path.exists(summary_file):
+        os.makedirs(directory, exist_ok=True)
+        command = [binary, prm_file, "--quiet", "--overwrite",
+                   "--set", "Output/Directory=" + directory]
+        for o in overrides:
+            command += ["--set", o]
+        with open(os.path.join(directory, "run.log"), "w") as log:
+            status = subprocess.call(command, stdout=log, stderr=subprocess.STDOUT,
+                                     env=dict(os.environ, DEAL_II_NUM_THREADS="1"))
+        if status != 0 and not os.path.exists(summary_file):
+            last = open(os.path.join(directory, "run.log")).read().strip().splitlines()
+            return "failed (exit %d): %s" % (status, last[-1] if last else ""), {}
+    summary = {r["name"]: float(r["value"]) for r in read_csv(summary_file)}
+    return "ok", summary
+
+
+def table_row(prm_file, label, overrides, outcome, summary, measured):
+    name = os.path.splitext(os.path.basename(prm_file))[0]
+    row = dict.fromkeys(COLUMNS, "")
+    row.update(scene=name, label=label, a_i="%.2f" % aspect_ratio(prm_file, overrides),
+               outcome=outcome)
+    if summary:
+        l_inf, h_inf = 1e3 * summary["l_inf_m"], 1e3 * summary["h_inf_m"]
+        row.update(l_inf_mm="%.1f" % l_inf, h_inf_mm="%.1f" % h_inf,
+                   volume_change_pct="%+.2f" % (100 * summary["area_change_rel"]),
+                   steps="%d" % summary["steps"], step_cuts="%d" % summary["step_cuts"],
+                   nonlinear_iterations="%d" % summary["nonlinear_iterations"],
+                   wall_time_s="%.0f" % summary["wall_time_s"])
+    match = re.match(r"(kcl|al2o3)_test(\d+)$", name)
+    if match and (match.group(1), int(match.group(2))) in measured:
+        l_m, h_m = measured[(match.group(1), int(match.group(2)))]
+        row.update(l_inf_measured_mm="%g" % l_m, h_inf_measured_mm="%g" % h_m)
+        if summary:
+            row.update(l_inf_error_pct="%+.1f" % (100 * (l_inf / l_m - 1)),
+                       h_inf_error_pct="%+.1f" % (100 * (h_inf / h_m - 1)))
+    return row
+
+
+def run_all(scenes, label, overrides, jobs, build, out, rerun):
+    binary = os.path.join(build, "step-pfem")
+    measured = measured_deposits()
+    rows = [None] * len(scenes)
+    with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
+        futures = {}
+        for i, prm_file in enumerate(scenes):
+            name = os.path.splitext(os.path.basename(prm_file))[0]
+            directory = os.path.abspath(os.path.join(out, label, name))
+            futures[pool.submit(run_scene, binary, prm_file, directory, overrides, rerun)] = i
+        for future in concurrent.futures.as_completed(futures):
+            i = futures[future]
+            outcome, summary = future.result()
+            rows[i] = table_row(scenes[i], label, overrides, outcome, summary, measured)
+            print("%-22s %-24s %s" % (rows[i]["scene"], label, " ".join(
+                "%s=%s" % (k, rows[i][k]) for k in ("l_inf_mm", "h_inf_mm", "l_inf_error_pct",
+                                                    "h_inf_error_pct", "wall_time_s", "outcome"))),
+                  flush=True)
+    return rows
+
+
+def write_csv(rows, path):
+    with open(path + ".tmp", "w", newline="") as f:
+        writer = csv.DictWriter(f, COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(path + ".tmp", path)
+
+
+def write_markdown(rows, path, title, command):
+    lines = ["# " + title, "", "Written by `%s`." % command, "",
+             "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    lines += ["| " + " | ".join(str(r[c]) for c in COLUMNS) + " |" for r in rows]
+    with open(path + ".tmp", "w") as f:
+        f.write("\n".join(lines) + "\n")
+    os.replace(path + ".tmp", path)
+
+
+def plot_results(rows, args):
+    """deposit.png and history.png per run; runout_vs_aspect.png next to --csv."""
+    import plot_run
+    for row in rows:
+        directory = os.path.join(args.out, row["label"], row["scene"])
+        if row["outcome"] == "ok" and os.path.exists(os.path.join(directory, "parameters.prm")):
+            plot_run.plot_deposit(directory, row["scene"])
+            plot_run.plot_history(directory, row["scene"])
+    if args.csv:
+        plot_run.plot_table(args.csv, os.path.splitext(args.csv)[0] + ".png")
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenes", nargs="+")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count())
+    parser.add_argument("--build", default=os.path.join(ROOT, "build"))
+    parser.add_argument("--out", default=os.path.join(ROOT, "runs", "validation"))
+    parser.add_argument("--label", default="default")
+    parser.add_argument("--set", action="append", default=[], dest="overrides")
+    parser.add_argument("--table", default=None, help="Markdown table to write")
+    parser.add_argument("--csv", default=None, help="CSV table to write")
+    parser.add_argument("--rerun", action="store_true")
+    parser.add_argument("--no-plots", action="store_true",
+                        help="skip the PNGs of contrib/plot_run.py")
+    args = parser.parse_args()
+
+    start = time.time()
+    rows = run_all(args.scenes, args.label, args.overrides, args.jobs, args.build,
+                   args.out, args.rerun)
+    if args.csv:
+        write_csv(rows, args.csv)
+    if not args.no_plots:
+        plot_results(rows, args)
+    if args.table:
+        write_markdown(rows, args.table, "Column collapse validation",
+                       "contrib/validate_columns.py " + " ".join(sys.argv[1:]))
+    print("%d scenes in %.0f s with %d jobs" % (len(rows), time.time() - start, args.jobs))
+    return 0 if all(r["outcome"] == "ok" for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,51 @@
+#ifndef pfem_checkpoint_h
+#define pfem_checkpoint_h
+
+#include <pfem/particles.h>
+
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace PFEM
+{
+  /**
+   * What a run needs, besides its parameters, to continue exactly where it
+   * was: the particles (the only state that survives a step), the clock and
+   * the counters of the summary, and how far the output files had got.
+   */
+  struct RunState
+  {
+    double       time         = 0.;
+    unsigned int step         = 0;
+    unsigned int step_cuts    = 0;
+    unsigned int total_picard = 0;
+    unsigned int inserted     = 0;
+    unsigned int removed      = 0;
+    double       initial_area = 0.;
+
+    /// Length in bytes of time_series.csv at the checkpoint.
+    unsigned long long time_series_bytes = 0;
+
+    /// The ParaView records (time, file name) written so far.
+    std::vector<std::pair<double, std::string>> vtu_records;
+  };
+
+  /// Write the state and the particles to `filename` (binary, exact; via a
+  /// temporary file, so a checkpoint is never half-written).
+  template <int dim>
+  void
+  save_checkpoint(const std::string        &filename,
+                  const RunState           &state,
+                  const ParticleCloud<dim> &particles);
+
+  /// Read what save_checkpoint() wrote. Throws InputError if the file is
+  /// missing or is not a checkpoint of this version and dimension.
+  template <int dim>
+  void
+  load_checkpoint(const std::string  &filename,
+                  RunState           &state,
+                  ParticleCloud<dim> &particles);
+} // namespace PFEM
+
+#endif

@@ -1,0 +1,167 @@
+// Picard and Anderson-accelerated Picard on a visco-plastic flow with a
+// known answer: Bingham plane Poiseuille flow.
+//
+// A channel 0 < y < H driven by a body force f along x, plastic viscosity
+// eta, yield stress tau_y. The shear stress f (H/2 - y) is below tau_y in the
+// plug |y - H/2| < y0 = tau_y / f, which moves rigidly with
+//   u_plug = f (H/2 - y0)^2 / (2 eta),
+// and outside it u(s) = (f (a^2 - s^2)/2 - tau_y (a - s)) / eta, s = |y - a|,
+// a = H/2. The exact profile is the Dirichlet data at the channel ends.
+// Both iterations must reach the same solution (to 1e-5: Picard contracts
+// slowly, so its error is well above its 1e-8 step tolerance), close to the
+// exact one, and Anderson in fewer iterations.
+
+#include <deal.II/base/function.h>
+
+#include <deal.II/grid/grid_generator.h>
+#include <deal.II/grid/tria.h>
+
+#include <deal.II/numerics/vector_tools.h>
+
+#include <pfem/flow_solver.h>
+
+#include <cmath>
+
+#include "tests.h"
+
+using namespace PFEM;
+
+namespace
+{
+  constexpr int    dim          = 2;
+  constexpr double height       = 1.;
+  constexpr double length       = 2.;
+  constexpr double force        = 1.;
+  constexpr double viscosity    = 1.;
+  constexpr double yield_stress = 0.1;
+
+  double
+  exact_velocity(const double y)
+  {
+    const double a = height / 2., s = std::abs(y - a), y0 = yield_stress / force;
+    return s < y0 ? force * (a - y0) * (a - y0) / (2. * viscosity) :
+                    (force * (a * a - s * s) / 2. - yield_stress * (a - s)) / viscosity;
+  }
+
+  class ExactVelocity : public Function<dim>
+  {
+  public:
+    ExactVelocity()
+      : Function<dim>(dim + 1)
+    {}
+
+    double
+    value(const Point<dim> &x, const unsigned int component) const override
+    {
+      return component == 0 ? exact_velocity(x[1]) : 0.;
+    }
+  };
+
+  struct Result
+  {
+    FlowSolveReport report;
+    double          centre_velocity = 0.; ///< at (L/2, H/2)
+    Vector<double>  solution;
+  };
+
+  Result
+  solve_channel(const bool anderson)
+  {
+    Triangulation<dim> triangulation;
+    GridGenerator::subdivided_hyper_rectangle_with_simplices(
+      triangulation, {32, 16}, Point<dim>(0., 0.), Point<dim>(length, height));
+
+    Parameters::FlowSolver parameters;
+    parameters.discretisation           = Discretisation::p1p1_pspg;
+    parameters.pspg_viscous_constant    = 4.;
+    parameters.pspg_inertia_constant    = 2.;
+    parameters.pspg_inertia_residual    = false;
+    parameters.nonlinear_tolerance      = 1e-8;
+    parameters.max_nonlinear_iterations = 2000;
+    parameters.anderson_acceleration    = anderson;
+    parameters.anderson_depth           = 5;
+    parameters.linear_solver            = LinearSolverKind::direct;
+    parameters.direct_solver_package    = "Eigen_LDLT";
+    parameters.reuse_factorisation      = false;
+    parameters.linear_tolerance         = 1e-10;
+    parameters.max_linear_iterations    = 1000;
+    parameters.ilu_fill                 = 1;
+
+    Regularisation regularisation;
+    regularisation.min_strain_rate = 1e-3;
+    const BinghamRheology rheology(viscosity, yield_stress, regularisation);
+    FlowSolver<dim>       solver(parameters, rheology);
+
+    const Functions::ConstantFunction<dim> body_force(std::vector<double>{force, 0.});
+    const ExactVelocity                    exact;
+    FlowProblem<dim>                       problem;
+    problem.density          = 1.;
+    problem.time_step        = 0.;
+    problem.body_force       = &body_force;
+    problem.make_constraints = [&](const DoFHandler<dim>     &dof_handler,
+                                   AffineConstraints<double> &constraints) {
+      VectorTools::interpolate_boundary_values(solver.get_mapping(),
+                                               dof_handler,
+                                               0,
+                                               exact,
+                                               constraints,
+                                               dof_handler.get_fe().component_mask(
+                                                 FEValuesExtractors::Vector(0)));
+      // The pressure is fixed up to a constant: pin it at one vertex.
+      std::vector<types::global_dof_index> dofs(dof_handler.get_fe().n_dofs_per_cell());
+      const auto cell = dof_handler.begin_active();
+      cell->get_dof_indices(dofs);
+      constraints.add_line(dofs[dof_handler.get_fe().component_to_system_index(dim, 0)]);
+    };
+
+    solver.setup(triangulation, problem);
+    solver.set_previous_state(std::vector<Tensor<1, dim>>(triangulation.n_vertices()),
+                              std::vector<double>(triangulation.n_vertices(), 0.));
+    Result result;
+    result.report   = solver.solve();
+    result.solution = solver.solution_vector();
+
+    Vector<double> value(dim + 1);
+    VectorTools::point_value(solver.get_mapping(),
+                             solver.get_dof_handler(),
+                             result.solution,
+                             Point<dim>(length / 2., height / 2.),
+                             value);
+    result.centre_velocity = value[0];
+    return result;
+  }
+} // namespace
+
+
+
+int
+main(int argc, char **argv)
+{
+  Utilities::MPI::MPI_InitFinalize mpi(argc, argv, 1);
+  PFEMTests::LogToOutput           log(4);
+
+  const double u_plug = exact_velocity(height / 2.);
+  deallog << "exact plug velocity = " << u_plug << std::endl;
+
+  const Result picard   = solve_channel(false);
+  const Result anderson = solve_channel(true);
+  for (const auto &[name, r] : {std::pair{"Picard", &picard}, std::pair{"Anderson", &anderson}})
+    deallog << name << ": converged " << PFEMTests::check(r->report.converged)
+            << ", iterations " << r->report.nonlinear_iterations
+            << ", centre velocity error "
+            << std::abs(r->centre_velocity / u_plug - 1.) << std::endl;
+
+  Vector<double> difference = picard.solution;
+  difference -= anderson.solution;
+  const double relative_difference = difference.l2_norm() / picard.solution.l2_norm();
+  deallog << "centre velocity within 2% of the exact plug (both): "
+          << PFEMTests::check(std::abs(picard.centre_velocity / u_plug - 1.) < 0.02 &&
+                              std::abs(anderson.centre_velocity / u_plug - 1.) < 0.02)
+          << std::endl;
+  deallog << "Picard and Anderson solutions agree to 1e-5: "
+          << PFEMTests::check(relative_difference < 1e-5) << std::endl;
+  deallog << "Anderson needs at most half the Picard iterations: "
+          << PFEMTests::check(2 * anderson.report.nonlinear_iterations <=
+                              picard.report.nonlinear_iterations)
+          << std::endl;
+}
