@@ -6,7 +6,8 @@ a summary.csv already in --out are not repeated) and writes
   doc/calibration_results.csv  one row per material, test and law;
   doc/calibration.md           the table with the measured deposits, the %
                                errors and the targets of issue 3.
-Usage: contrib/calibrate.py [--jobs N] [--build DIR] [--out DIR]
+Usage: contrib/calibrate.py [--jobs N] [--build DIR] [--out DIR] [--collect-only]
+(--collect-only: tabulate the runs found in --out, run nothing.)
 """
 import argparse
 import os
@@ -27,12 +28,14 @@ def main():
     parser.add_argument("--jobs", type=int, default=os.cpu_count())
     parser.add_argument("--build", default=os.path.join(ROOT, "build"))
     parser.add_argument("--out", default=os.path.join(ROOT, "runs", "calibration"))
+    parser.add_argument("--collect-only", action="store_true")
     args = parser.parse_args()
 
     rows = []
     for label, overrides in LAWS:
         rows += validate_columns.run_all(SCENES, label, overrides, args.jobs, args.build,
-                                         args.out, rerun=False)
+                                         args.out, rerun=False,
+                                         collect_only=args.collect_only)
     validate_columns.write_csv(rows, os.path.join(ROOT, "doc", "calibration_results.csv"))
 
     def target(row):
@@ -46,21 +49,24 @@ def main():
     lines = ["# Calibration cases", "",
              "Tests 1-3 of each material with the published constants (not re-tuned), "
              "h = 1.5 mm, dt_max = 1e-4 s, t/tau_c = 4, door removed at t = 0. "
-             "Written by `contrib/calibrate.py`; the runs are in `%s`." %
-             os.path.relpath(args.out, ROOT), "",
+             "Written by `contrib/calibrate.py`. Wall times: one thread per run, two runs "
+             "sharing the two cores of the machine.", "",
              "| law | scene | a_i | l_inf [mm] | measured | error | h_inf [mm] | measured | error "
              "| volume change | steps | wall time [s] | target |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    def pct(value):
+        return value + "%" if value else ""
+
     for r in rows:
-        lines.append("| %s | %s | %s | %s | %s | %s%% | %s | %s | %s%% | %s%% | %s | %s | %s |" % (
+        lines.append("| %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
             r["label"], r["scene"], r["a_i"], r["l_inf_mm"], r["l_inf_measured_mm"],
-            r["l_inf_error_pct"], r["h_inf_mm"], r["h_inf_measured_mm"], r["h_inf_error_pct"],
-            r["volume_change_pct"], r["steps"], r["wall_time_s"],
-            target(r) if r["outcome"] == "ok" else r["outcome"]))
+            pct(r["l_inf_error_pct"]), r["h_inf_mm"], r["h_inf_measured_mm"],
+            pct(r["h_inf_error_pct"]), pct(r["volume_change_pct"]), r["steps"],
+            r["wall_time_s"], target(r) if r["outcome"] == "ok" else r["outcome"]))
     with open(os.path.join(ROOT, "doc", "calibration.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
     print("wrote doc/calibration_results.csv and doc/calibration.md")
-    return 0 if all(r["outcome"] == "ok" for r in rows) else 1
+    return 0 if all(r["outcome"] in ("ok", "not run") for r in rows) else 1
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ strain-rate dependent constants are set too, so that `--set` or an include can
 switch the law. The committed files are what users edit; rerun this script only
 to regenerate them from the data.
 
-Usage: contrib/make_column_scenes.py [--data ../shared/data] [--out prm/column_collapse]
+Usage: contrib/make_column_scenes.py [--data contrib/data] [--out prm/column_collapse]
 """
 import argparse
 import csv
@@ -28,6 +28,7 @@ def scene(title, l_i, h_i, rho, b1, law, spacing, output, thickness, thickness_n
 # Column l_i x h_i against the left wall of a 590 mm channel, released at t = 0,
 # run to t / tau_c = 4 (tau_c = sqrt(h_i / g)).
 
+# The column (block) against the left wall; the channel is the tank.
 subsection Scene
   set Block width         = {l_i:g}
   set Block height        = {h_i:g}
@@ -38,6 +39,9 @@ subsection Scene
   set Deposit thickness   = {thickness:g}
 end
 
+# Bulk density, bulk modulus and the published constants of both granular
+# laws; the flow formulation is used (--set "Material/Rheology=strain-rate
+# dependent" switches).
 subsection Material
   set Density      = {rho:g}
   set Bulk modulus = {law['kappa']:g}
@@ -54,14 +58,17 @@ subsection Material
   end
 end
 
+# Particle spacing h (the publication's 1.5 mm unless a mesh study).
 subsection Remeshing
   set Particle spacing = {spacing:g}
 end
 
+# The publication's dt_max; the end time comes from Normalised end time.
 subsection Time stepping
   set Maximum time step = 1e-4
 end
 
+# Where the results go; ParaView files every 200 steps.
 subsection Output
   set Directory    = {output}
   set VTU interval = 200
@@ -72,7 +79,7 @@ end
 def main():
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--data", default=os.path.join(ROOT, "..", "shared", "data"))
+    parser.add_argument("--data", default=os.path.join(ROOT, "contrib", "data"))
     parser.add_argument("--out", default=os.path.join(ROOT, "prm", "column_collapse"))
     args = parser.parse_args()
     os.makedirs(args.out, exist_ok=True)

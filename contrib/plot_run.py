@@ -75,8 +75,9 @@ def plot_deposit(run_dir, name):
     summary = {r["name"]: float(r["value"]) for r in read_csv(os.path.join(run_dir, "summary.csv"))}
 
     figure, axes = plt.subplots(figsize=(8, 3.2))
-    axes.plot([0, l_i, l_i], [h_i, h_i, 0], "k--", lw=1, label="initial column")
-    axes.plot([1e3 * 0 + float(r["x_m"]) * 1e3 for r in profile],
+    axes.plot([0, 1e3 * l_i, 1e3 * l_i], [1e3 * h_i, 1e3 * h_i, 0], "k--", lw=1,
+              label="initial column")
+    axes.plot([float(r["x_m"]) * 1e3 for r in profile],
               [float(r["y_m"]) * 1e3 for r in profile], "C0-", label="simulated surface")
     axes.plot([1e3 * summary["l_inf_m"]], [0], "C0o", label="simulated l_inf, h_inf")
     axes.axhline(1e3 * summary["h_inf_m"], color="C0", lw=0.5)
@@ -89,6 +90,7 @@ def plot_deposit(run_dir, name):
     axes.set_title(name)
     axes.set_aspect("equal")
     axes.set_xlim(0, 1e3 * max(summary["l_inf_m"], known[0] if known else 0, l_i) * 1.1)
+    axes.set_ylim(-2, 1e3 * max(h_i, summary["h_inf_m"]) * 1.2)
     axes.legend(fontsize=7, loc="upper right")
     save(figure, os.path.join(run_dir, "deposit.png"))
 

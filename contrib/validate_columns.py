@@ -65,9 +65,11 @@ def aspect_ratio(prm_file, overrides):
     return height / width if width and height else float("nan")
 
 
-def run_scene(binary, prm_file, directory, overrides, rerun):
+def run_scene(binary, prm_file, directory, overrides, rerun, collect_only=False):
     """Run one scene unless its summary exists; return (outcome, summary dict)."""
     summary_file = os.path.join(directory, "summary.csv")
+    if collect_only and not os.path.exists(summary_file):
+        return "not run", {}
     if rerun or not os.path.exists(summary_file):
         os.makedirs(directory, exist_ok=True)
         command = [binary, prm_file, "--quiet", "--overwrite",
@@ -106,7 +108,7 @@ def table_row(prm_file, label, overrides, outcome, summary, measured):
     return row
 
 
-def run_all(scenes, label, overrides, jobs, build, out, rerun):
+def run_all(scenes, label, overrides, jobs, build, out, rerun, collect_only=False):
     binary = os.path.join(build, "step-pfem")
     measured = measured_deposits()
     rows = [None] * len(scenes)
@@ -115,7 +117,8 @@ def run_all(scenes, label, overrides, jobs, build, out, rerun):
         for i, prm_file in enumerate(scenes):
             name = os.path.splitext(os.path.basename(prm_file))[0]
             directory = os.path.abspath(os.path.join(out, label, name))
-            futures[pool.submit(run_scene, binary, prm_file, directory, overrides, rerun)] = i
+            futures[pool.submit(run_scene, binary, prm_file, directory, overrides, rerun,
+                                collect_only)] = i
         for future in concurrent.futures.as_completed(futures):
             i = futures[future]
             outcome, summary = future.result()

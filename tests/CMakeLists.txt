@@ -52,3 +52,7 @@ add_test(NAME step_pfem_run_control
           ${CMAKE_CURRENT_SOURCE_DIR}/dam_break_short.prm
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control)
 file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control)
+
+# An output directory that cannot be created: one line naming the entry.
+pfem_expect_failure(step_pfem_unwritable_output "Output/Directory: cannot create '/proc/pfem_test'"
+  ${CMAKE_CURRENT_SOURCE_DIR}/hydrostatic_column.prm --set Output/Directory=/proc/pfem_test)

@@ -48,6 +48,9 @@ main(int argc, char **argv)
   check_rejected("zero_alpha", "subsection Remeshing\n  set Alpha = 0\nend\n");
   check_rejected("zero_spacing", "subsection Remeshing\n  set Particle spacing = 0\nend\n");
   check_rejected("negative_spacing", "subsection Remeshing\n  set Particle spacing = -0.001\nend\n");
+  check_rejected("spacing_larger_than_column",
+                 "subsection Scene\n  set Block width = 0.1\nend\n"
+                 "subsection Remeshing\n  set Particle spacing = 0.2\nend\n");
   check_rejected("insertion_beyond_alpha",
                  "subsection Remeshing\n  set Alpha = 1.2\n  set Insertion radius = 1.5\nend\n");
   check_rejected("unknown_rheology", "subsection Material\n  set Rheology = honey\nend\n");

@@ -1,0 +1,193 @@
+#!/usr/bin/python3
+"""The speed-accuracy trade: one scene over the knobs that trade one for the other.
+
+Around a base point, every knob is varied one at a time (spacing, dt_max,
+discretisation, nonlinear tolerance, alpha, nonlinear solver, regularisation;
+--grid full takes their product instead). Each run writes one row of
+<out>/tradeoff.csv: wall time, steps, nonlinear iterations, l_inf, h_inf, the
+profile difference to the reference run (the finest point of the grid: the
+smallest spacing, dt and tolerance), the volume change and the error against
+the measurement where the scene has one. Then doc/tradeoff_<scene>.md and a
+PNG of wall time against error with the Pareto front marked.
+
+Usage: contrib/tradeoff_study.py SCENE.prm [--jobs N] [--build DIR] [--out DIR]
+           [--spacings 3e-3,1.5e-3,0.75e-3] [--quick]
+--quick: a coarse demonstration grid (spacings 5 and 3 mm) that runs in minutes.
+"""
+import argparse
+import csv
+import itertools
+import math
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import validate_columns  # noqa: E402
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+ROOT = validate_columns.ROOT
+
+
+def knobs(spacings):
+    """(name, entry, values, base value) of every knob of the study."""
+    return [
+        ("h", "Remeshing/Particle spacing", spacings, spacings[len(spacings) // 2]),
+        ("dt_max", "Time stepping/Maximum time step", ["4e-4", "2e-4", "1e-4", "5e-5"], "1e-4"),
+        ("discretisation", "Flow solver/Discretisation", ["P1-P1 PSPG", "Taylor-Hood"],
+         "P1-P1 PSPG"),
+        ("tolerance", "Flow solver/Nonlinear tolerance", ["1e-2", "1e-3", "1e-4", "1e-6"], "1e-4"),
+        ("alpha", "Remeshing/Alpha", ["1.1", "1.2", "1.4", "1.8"], "1.2"),
+        ("nonlinear_solver", "Flow solver/Nonlinear solver", ["Picard", "Anderson"], "Anderson"),
+        ("eps_min", "Material/Viscosity regularisation/Minimum strain rate",
+         ["1e-4", "1e-3", "1e-2"], "1e-3"),
+    ]
+
+
+def grid(all_knobs, full):
+    base = {name: b for name, _, _, b in all_knobs}
+    points = []
+    if full:
+        for values in itertools.product(*[v for _, _, v, _ in all_knobs]):
+            points.append(dict(zip([n for n, _, _, _ in all_knobs], values)))
+    else:
+        points.append(dict(base))
+        for name, _, values, b in all_knobs:
+            points += [dict(base, **{name: v}) for v in values if v != b]
+    finest = dict(base, h=min(all_knobs[0][2], key=float), dt_max="5e-5", tolerance="1e-6")
+    if finest not in points:
+        points.append(finest)
+    return points, finest
+
+
+def label(point):
+    return "_".join("%s-%s" % (k, str(v).replace(" ", "")) for k, v in sorted(point.items()))
+
+
+def profile_difference(run, reference):
+    """RMS difference of the deposit surfaces y(x) [m], on the coarser x grid."""
+    def read(d):
+        return [(float(r["x_m"]), float(r["y_m"]))
+                for r in validate_columns.read_csv(os.path.join(d, "profile.csv"))]
+    a, b = read(run), read(reference)
+    if not a or not b:
+        return float("nan")
+    xs, ys = zip(*b)
+
+    def at(x):
+        if x <= xs[0]:
+            return ys[0]
+        for i in range(1, len(xs)):
+            if x <= xs[i]:
+                w = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
+                return (1 - w) * ys[i - 1] + w * ys[i]
+        return 0.
+
+    return math.sqrt(sum((y - at(x)) ** 2 for x, y in a) / len(a))
+
+
+def pareto(points):
+    """Indices of the points no other point beats in both time and error."""
+    front = []
+    for i, (t, e) in enumerate(points):
+        if not any((t2 <= t and e2 <= e) and (t2, e2) != (t, e) for t2, e2 in points):
+            front.append(i)
+    return front
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scene")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count())
+    parser.add_argument("--build", default=os.path.join(ROOT, "build"))
+    parser.add_argument("--out", default=os.path.join(ROOT, "runs", "tradeoff"))
+    parser.add_argument("--spacings", default="3e-3,1.5e-3,0.75e-3")
+    parser.add_argument("--grid", choices=["one-at-a-time", "full"], default="one-at-a-time")
+    parser.add_argument("--quick", action="store_true")
+    args = parser.parse_args()
+
+    spacings = ["5e-3", "3e-3"] if args.quick else args.spacings.split(",")
+    all_knobs = knobs(spacings)
+    if args.quick:
+        all_knobs = [k if k[0] != "dt_max" else ("dt_max", k[1], ["5e-4", "2.5e-4"], "5e-4")
+                     for k in all_knobs]
+        all_knobs = [k for k in all_knobs if k[0] in ("h", "dt_max", "tolerance", "alpha",
+                                                      "nonlinear_solver")]
+        all_knobs = [k if k[0] != "h" else ("h", k[1], spacings, "5e-3") for k in all_knobs]
+    points, finest = grid(all_knobs, args.grid == "full")
+    if args.quick:
+        finest = dict(finest, dt_max="2.5e-4")
+        points = [p for p in points if p.get("dt_max") != "5e-5"]
+        if finest not in points:
+            points.append(finest)
+    entries = {name: entry for name, entry, _, _ in all_knobs}
+    scene_name = os.path.splitext(os.path.basename(args.scene))[0]
+    out = os.path.join(args.out, scene_name)
+
+    rows = []
+    for point in points:
+        overrides = ["%s=%s" % (entries[k], v) for k, v in point.items()]
+        rows += validate_columns.run_all([args.scene], label(point), overrides, args.jobs,
+                                         args.build, out, rerun=False)
+    reference = os.path.join(out, label(finest), scene_name)
+
+    table = []
+    for point, row in zip(points, rows):
+        if row["outcome"] != "ok":
+            continue
+        run = os.path.join(out, row["label"], scene_name)
+        error = row["l_inf_error_pct"]
+        table.append(dict(point, wall_time_s=row["wall_time_s"], steps=row["steps"],
+                          nonlinear_iterations=row["nonlinear_iterations"],
+                          l_inf_mm=row["l_inf_mm"], h_inf_mm=row["h_inf_mm"],
+                          profile_difference_mm="%.2f" % (1e3 * profile_difference(run, reference)),
+                          volume_change_pct=row["volume_change_pct"],
+                          l_inf_error_pct=error, h_inf_error_pct=row["h_inf_error_pct"],
+                          reference="yes" if point == finest else ""))
+    columns = list(table[0].keys()) if table else []
+    with open(os.path.join(out, "tradeoff.csv"), "w", newline="") as f:
+        writer = csv.DictWriter(f, columns)
+        writer.writeheader()
+        writer.writerows(table)
+
+    # Error: the profile difference to the reference run (the measurement has
+    # only two numbers and its own scatter).
+    cost_error = [(float(r["wall_time_s"]), float(r["profile_difference_mm"])) for r in table]
+    front = pareto(cost_error)
+    figure, axes = plt.subplots(figsize=(6, 4))
+    axes.loglog([t for t, _ in cost_error], [max(e, 1e-3) for _, e in cost_error], "o", ms=4)
+    fp = sorted(cost_error[i] for i in front)
+    axes.loglog([t for t, _ in fp], [max(e, 1e-3) for _, e in fp], "r-o", ms=5, label="Pareto front")
+    axes.set_xlabel("wall time [s]")
+    axes.set_ylabel("profile difference to the reference run [mm]")
+    axes.set_title(scene_name)
+    axes.grid(alpha=0.3, which="both")
+    axes.legend()
+    figure.tight_layout()
+    png = os.path.join(ROOT, "doc", "figures", "tradeoff_%s%s.png" % (scene_name,
+                                                                      "_quick" if args.quick else ""))
+    os.makedirs(os.path.dirname(png), exist_ok=True)
+    figure.savefig(png, dpi=120)
+
+    md = os.path.join(ROOT, "doc", "tradeoff_%s%s.md" % (scene_name, "_quick" if args.quick else ""))
+    lines = ["# Speed-accuracy trade: %s%s" % (scene_name, " (quick grid)" if args.quick else ""), "",
+             "Written by `contrib/tradeoff_study.py %s%s`. One knob varied at a time around "
+             "the base point; the reference is the finest run. Pareto front (wall time "
+             "against profile difference) marked with *. Figure: `%s`." % (
+                 os.path.relpath(args.scene, ROOT), " --quick" if args.quick else "",
+                 os.path.relpath(png, ROOT)), "",
+             "| " + " | ".join(columns) + " | front |", "|" + "---|" * (len(columns) + 1)]
+    for i, r in enumerate(table):
+        lines.append("| " + " | ".join(str(r[c]) for c in columns) + " | %s |" %
+                     ("*" if i in front else ""))
+    with open(md, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    print("wrote", md, "and", png)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
