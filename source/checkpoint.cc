@@ -9,7 +9,7 @@ namespace PFEM
 {
   namespace
   {
-    constexpr std::uint32_t checkpoint_version = 1;
+    constexpr std::uint32_t checkpoint_version = 2;
     const std::string       checkpoint_magic   = "pfem-checkpoint";
 
     template <typename T>
@@ -85,6 +85,7 @@ namespace PFEM
       write_value(out, state.inserted);
       write_value(out, state.removed);
       write_value(out, state.initial_area);
+      write_value(out, state.last_time_step);
       write_value(out, state.time_series_bytes);
       write_value(out, static_cast<std::uint64_t>(state.vtu_records.size()));
       for (const auto &[t, name] : state.vtu_records)
@@ -134,6 +135,7 @@ namespace PFEM
     read_value(in, state.inserted);
     read_value(in, state.removed);
     read_value(in, state.initial_area);
+    read_value(in, state.last_time_step);
     read_value(in, state.time_series_bytes);
     std::uint64_t n_records = 0;
     read_value(in, n_records);

@@ -295,6 +295,12 @@ namespace PFEM
                         "1e-7",
                         Patterns::Double(0.),
                         "A step cut below this size stops the run [s].");
+      prm.declare_entry("Step growth factor",
+                        "2",
+                        Patterns::Double(1.),
+                        "A step is at most this many times the last accepted "
+                        "one, so that after a cut dt grows back gradually "
+                        "instead of failing again at dt_max.");
       prm.declare_entry("Maximum steps",
                         "0",
                         Patterns::Integer(0),
@@ -521,6 +527,7 @@ namespace PFEM
     time.max_time_step  = prm.get_double("Maximum time step");
     time.min_time_step  = prm.get_double("Minimum time step");
     time.max_steps      = prm.get_integer("Maximum steps");
+    time.growth_factor  = prm.get_double("Step growth factor");
     time.courant_number = prm.get_double("Courant number");
     time.on_failure     = (prm.get("On failure") == "stop") ?
                             FailurePolicy::stop :

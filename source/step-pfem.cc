@@ -176,6 +176,7 @@ namespace PFEM
     unsigned int step_cuts     = 0;
     unsigned int total_picard  = 0;
     double       initial_area  = 0.;
+    double       last_time_step = 0.; // of the last accepted step
     double       area_moved    = 0.; // the old mesh at the new positions
     unsigned int inserted      = 0;
     unsigned int removed       = 0;
@@ -734,6 +735,7 @@ namespace PFEM
     state.inserted          = inserted;
     state.removed           = removed;
     state.initial_area      = initial_area;
+    state.last_time_step    = last_time_step;
     state.time_series_bytes = const_cast<CsvWriter &>(time_series).size();
     state.vtu_records       = vtu_records;
     PFEM::save_checkpoint(parameters.output.directory + "/checkpoint.bin", state, particles);
@@ -752,6 +754,7 @@ namespace PFEM
     inserted                        = state.inserted;
     removed                         = state.removed;
     initial_area                    = state.initial_area;
+    last_time_step                  = state.last_time_step;
     time_series_bytes_at_checkpoint = state.time_series_bytes;
     vtu_records                     = state.vtu_records;
   }
@@ -961,6 +964,8 @@ namespace PFEM
     while (time < end_time * (1. - 1e-12) && step < last_step)
       {
         dt = std::min(stable_time_step(), end_time - time);
+        if (last_time_step > 0.)
+          dt = std::min(dt, parameters.time.growth_factor * last_time_step);
 
         FlowSolveReport report;
         unsigned int    cuts_this_step = 0;
@@ -987,6 +992,7 @@ namespace PFEM
           }
 
         total_picard += report.nonlinear_iterations;
+        last_time_step = dt;
         if (rheology->uses_accumulated_strain())
           accumulate_strain(dt);
         move_particles(dt);

@@ -23,6 +23,7 @@ namespace PFEM
     unsigned int inserted     = 0;
     unsigned int removed      = 0;
     double       initial_area = 0.;
+    double       last_time_step = 0.; ///< of the last accepted step
 
     /// Length in bytes of time_series.csv at the checkpoint.
     unsigned long long time_series_bytes = 0;

@@ -126,6 +126,7 @@ namespace PFEM
       double        min_time_step;
       unsigned int  max_steps; ///< 0: no limit
       double        courant_number;
+      double        growth_factor; ///< dt <= this * the last accepted dt
       FailurePolicy on_failure;
     } time;
 
