@@ -1,0 +1,79 @@
+#!/usr/bin/python3
+"""Cost per step and peak memory against the particle count (issue 4).
+
+The geometry of the publication's mesh study (a_i = 10, l_i = 24 mm) at
+h = 1.5, 0.75 and 0.375 mm (about 3 500, 12 000 and 45 000 particles), for
+--steps steps from rest, one thread, with Output/Timing. Run twice: with the
+granular flow formulation (b1 = 1; several nonlinear iterations per step)
+and with water (one linear solve per step), so that the growth of one solve
+and of one step can both be read. Writes doc/benchmark_growth.md.
+
+Usage: contrib/benchmark_growth.py [--build DIR] [--steps 10] [--laws water,...]
+"""
+import argparse
+import math
+import os
+import sys
+import tempfile
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import benchmark  # noqa: E402
+
+ROOT = benchmark.ROOT
+SPACINGS = [("1p5mm", 1.5e-3), ("0p75mm", 0.75e-3), ("0p375mm", 0.375e-3)]
+LAWS = [("flow formulation", ""),
+        ("water", "subsection Material\n  set Rheology = newtonian\nend\n")]
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--build", default=os.path.join(ROOT, "build"))
+    parser.add_argument("--steps", type=int, default=10)
+    parser.add_argument("--laws", default="water,flow formulation",
+                        help="comma-separated subset of: water, flow formulation")
+    args = parser.parse_args()
+    laws = [l for l in LAWS if l[0] in args.laws.split(",")]
+    binary = os.path.join(args.build, "step-pfem")
+
+    lines = ["# Growth of the cost with the particle count", "",
+             "Mesh-study geometry (a_i = 10), the first %d steps from rest, one thread. "
+             "Written by `contrib/benchmark_growth.py`. Machine: %s." % (args.steps,
+                                                                         benchmark.machine()),
+             "", "| law | h | particles | mesh nodes | steps | step cuts | nonlinear iterations "
+             "| ms per step | ms of linear solve per step | peak RSS [MB] |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    with tempfile.TemporaryDirectory() as workdir:
+        for law, extra in laws:
+            points = []
+            for tag, h in SPACINGS:
+                scene = os.path.join(ROOT, "prm", "column_collapse", "mesh_study_%s.prm" % tag)
+                summary, timing, rss_kb = benchmark.run_scene(
+                    binary, scene, os.path.join(workdir, "%s_%s" % (law[:5], tag)),
+                    extra + "subsection Time stepping\n  set Maximum steps = %d\nend\n"
+                    % args.steps)
+                steps = int(summary["steps"])
+                ms = 1e3 * float(timing["total"]) / steps
+                solve = 1e3 * float(timing.get("3c linear solve", 0.)) / steps
+                points.append((int(summary["mesh_nodes_final"]), ms))
+                lines.append("| %s | %g mm | %s | %s | %d | %s | %s | %.0f | %.0f | %.0f |" % (
+                    law, 1e3 * h, summary["particles_final"], summary["mesh_nodes_final"], steps,
+                    summary["step_cuts"], summary["nonlinear_iterations"], ms, solve,
+                    rss_kb / 1024))
+                print(lines[-1], flush=True)
+            (n0, t0), (n1, t1), (n2, t2) = points
+            lines.append("")
+            lines.append("- %s: cost per step grows like N^%.2f from %d to %d mesh nodes and "
+                         "N^%.2f from %d to %d." % (law, math.log(t1 / t0) / math.log(n1 / n0),
+                                                     n0, n1, math.log(t2 / t1) / math.log(n2 / n1),
+                                                     n1, n2))
+            lines.append("")
+    lines.append("The first steps from rest are the hardest for the nonlinear iteration "
+                 "(many iterations and step cuts), so the granular rows are the worst case "
+                 "of a collapse, not its mean.")
+    with open(os.path.join(ROOT, "doc", "benchmark_growth.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    print("wrote doc/benchmark_growth.md")
+
+
+if __name__ == "__main__":
+    main()
