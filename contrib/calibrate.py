@@ -63,6 +63,11 @@ def main():
             pct(r["l_inf_error_pct"]), r["h_inf_mm"], r["h_inf_measured_mm"],
             pct(r["h_inf_error_pct"]), pct(r["volume_change_pct"]), r["steps"],
             r["wall_time_s"], target(r) if r["outcome"] == "ok" else r["outcome"]))
+    lines += ["", "Targets (issue 3): within 5% of the measurement for the flow formulation on "
+              "test 1 of each material, and for the strain-rate dependent law on tests 1-3. "
+              "'not run': no summary in the run directory; `doc/results.md` says why (the "
+              "tall test-3 columns stall at start-up). Al2O3's l_inf uses a deposit "
+              "thickness of 3 mm (two grains); `doc/results.md` gives its sensitivity."]
     with open(os.path.join(ROOT, "doc", "calibration.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
     print("wrote doc/calibration_results.csv and doc/calibration.md")
