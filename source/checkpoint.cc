@@ -1,4 +1,5 @@
 #include <pfem/checkpoint.h>
+#include <pfem/csv_writer.h>
 #include <pfem/parameters.h>
 
 #include <cstdint>
@@ -59,6 +60,99 @@ namespace PFEM
       read_vector(in, text);
       return std::string(text.begin(), text.end());
     }
+
+    /// Writes each field given to it.
+    struct Writer
+    {
+      std::ostream &out;
+
+      template <typename T>
+      void
+      operator()(const T &value)
+      {
+        write_value(out, value);
+      }
+
+      template <typename T>
+      void
+      operator()(const std::vector<T> &values)
+      {
+        write_vector(out, values);
+      }
+
+      void
+      operator()(const std::vector<std::pair<double, std::string>> &records)
+      {
+        write_value(out, static_cast<std::uint64_t>(records.size()));
+        for (const auto &[t, name] : records)
+          {
+            write_value(out, t);
+            write_string(out, name);
+          }
+      }
+    };
+
+    /// Reads each field given to it, in the order Writer wrote them.
+    struct Reader
+    {
+      std::istream &in;
+
+      template <typename T>
+      void
+      operator()(T &value)
+      {
+        read_value(in, value);
+      }
+
+      template <typename T>
+      void
+      operator()(std::vector<T> &values)
+      {
+        read_vector(in, values);
+      }
+
+      void
+      operator()(std::vector<std::pair<double, std::string>> &records)
+      {
+        std::uint64_t size = 0;
+        read_value(in, size);
+        records.clear();
+        for (std::uint64_t r = 0; in && r < size; ++r)
+          {
+            double t = 0.;
+            read_value(in, t);
+            records.emplace_back(t, read_string(in));
+          }
+      }
+    };
+
+    /// The contents of a checkpoint after its header, in file order, each
+    /// given to `field` (a Writer or a Reader). The one list of what a
+    /// checkpoint holds.
+    template <typename Field, typename State, typename Cloud>
+    void
+    for_each_field(Field &&field, State &state, Cloud &particles)
+    {
+      field(state.time);
+      field(state.step);
+      field(state.step_cuts);
+      field(state.total_picard);
+      field(state.inserted);
+      field(state.removed);
+      field(state.initial_area);
+      field(state.last_time_step);
+      field(state.time_series_bytes);
+      field(state.vtu_records);
+
+      field(particles.position);
+      field(particles.velocity);
+      field(particles.pressure);
+      field(particles.accumulated_strain);
+      field(particles.initial_position);
+      field(particles.kind);
+      field(particles.id);
+      field(particles.next_id);
+    }
   } // namespace
 
 
@@ -69,43 +163,15 @@ namespace PFEM
                   const RunState           &state,
                   const ParticleCloud<dim> &particles)
   {
-    const std::string temporary = filename + ".tmp";
-    {
-      std::ofstream out(temporary, std::ios::binary);
-      if (!out)
-        throw InputError("Output/Directory: cannot write '" + filename + "'");
-      write_string(out, checkpoint_magic);
-      write_value(out, checkpoint_version);
-      write_value(out, static_cast<std::uint32_t>(dim));
-
-      write_value(out, state.time);
-      write_value(out, state.step);
-      write_value(out, state.step_cuts);
-      write_value(out, state.total_picard);
-      write_value(out, state.inserted);
-      write_value(out, state.removed);
-      write_value(out, state.initial_area);
-      write_value(out, state.last_time_step);
-      write_value(out, state.time_series_bytes);
-      write_value(out, static_cast<std::uint64_t>(state.vtu_records.size()));
-      for (const auto &[t, name] : state.vtu_records)
-        {
-          write_value(out, t);
-          write_string(out, name);
-        }
-
-      write_vector(out, particles.position);
-      write_vector(out, particles.velocity);
-      write_vector(out, particles.pressure);
-      write_vector(out, particles.accumulated_strain);
-      write_vector(out, particles.initial_position);
-      write_vector(out, particles.kind);
-      write_vector(out, particles.id);
-      write_value(out, particles.next_id);
-      if (!out)
-        throw InputError("Output/Directory: cannot write '" + filename + "'");
-    }
-    std::rename(temporary.c_str(), filename.c_str());
+    write_atomically(
+      filename,
+      [&](std::ostream &out) {
+        write_string(out, checkpoint_magic);
+        write_value(out, checkpoint_version);
+        write_value(out, static_cast<std::uint32_t>(dim));
+        for_each_field(Writer{out}, state, particles);
+      },
+      std::ios::out | std::ios::binary);
   }
 
 
@@ -128,33 +194,7 @@ namespace PFEM
       throw InputError("--restart: '" + filename +
                        "' is not a checkpoint of this program version");
 
-    read_value(in, state.time);
-    read_value(in, state.step);
-    read_value(in, state.step_cuts);
-    read_value(in, state.total_picard);
-    read_value(in, state.inserted);
-    read_value(in, state.removed);
-    read_value(in, state.initial_area);
-    read_value(in, state.last_time_step);
-    read_value(in, state.time_series_bytes);
-    std::uint64_t n_records = 0;
-    read_value(in, n_records);
-    state.vtu_records.clear();
-    for (std::uint64_t r = 0; in && r < n_records; ++r)
-      {
-        double t = 0.;
-        read_value(in, t);
-        state.vtu_records.emplace_back(t, read_string(in));
-      }
-
-    read_vector(in, particles.position);
-    read_vector(in, particles.velocity);
-    read_vector(in, particles.pressure);
-    read_vector(in, particles.accumulated_strain);
-    read_vector(in, particles.initial_position);
-    read_vector(in, particles.kind);
-    read_vector(in, particles.id);
-    read_value(in, particles.next_id);
+    for_each_field(Reader{in}, state, particles);
     if (!in)
       throw InputError("--restart: '" + filename + "' is truncated");
   }

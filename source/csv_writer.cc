@@ -69,18 +69,30 @@ namespace PFEM
 
 
   void
-  write_summary(const std::string                                      &filename,
-                const std::vector<std::pair<std::string, std::string>> &rows)
+  write_atomically(const std::string                         &filename,
+                   const std::function<void(std::ostream &)> &write,
+                   const std::ios::openmode                   mode)
   {
     const std::string temporary = filename + ".tmp";
     {
-      std::ofstream file(temporary);
+      std::ofstream file(temporary, mode);
+      if (file)
+        write(file);
       if (!file)
         throw InputError("Output/Directory: cannot write '" + filename + "'");
+    }
+    std::rename(temporary.c_str(), filename.c_str());
+  }
+
+
+  void
+  write_summary(const std::string                                      &filename,
+                const std::vector<std::pair<std::string, std::string>> &rows)
+  {
+    write_atomically(filename, [&](std::ostream &file) {
       file << "name,value\n";
       for (const auto &[name, value] : rows)
         file << name << ',' << value << '\n';
-    }
-    std::rename(temporary.c_str(), filename.c_str());
+    });
   }
 } // namespace PFEM

@@ -142,7 +142,7 @@ namespace PFEM
     void
     open_output_files();
     void
-    save_checkpoint() const;
+    save_checkpoint();
     void
     load_checkpoint();
     void
@@ -705,16 +705,11 @@ namespace PFEM
       time_series.open(file, columns);
 
     // The parameters as used, to repeat the run or plot its results.
-    const std::string used = parameters.output.directory + "/parameters.prm";
-    {
-      std::ofstream out(used + ".tmp");
+    write_atomically(parameters.output.directory + "/parameters.prm", [&](std::ostream &out) {
       out << "# The parameters of this run, as step-pfem used them (run it "
              "again with\n# step-pfem parameters.prm --overwrite).\n"
           << parameters.effective_parameters;
-      if (!out)
-        throw InputError("Output/Directory: cannot write '" + used + "'");
-    }
-    std::filesystem::rename(used + ".tmp", used);
+    });
   }
 
 
@@ -725,7 +720,7 @@ namespace PFEM
   // from them exactly as the uninterrupted run did, and gives the same
   // results.
   void
-  PFEMProblem::save_checkpoint() const
+  PFEMProblem::save_checkpoint()
   {
     RunState state;
     state.time              = time;
@@ -736,7 +731,7 @@ namespace PFEM
     state.removed           = removed;
     state.initial_area      = initial_area;
     state.last_time_step    = last_time_step;
-    state.time_series_bytes = const_cast<CsvWriter &>(time_series).size();
+    state.time_series_bytes = time_series.size();
     state.vtu_records       = vtu_records;
     PFEM::save_checkpoint(parameters.output.directory + "/checkpoint.bin", state, particles);
   }
@@ -790,18 +785,13 @@ namespace PFEM
     std::ostringstream name;
     name << "solution-" << std::setw(5) << std::setfill('0') << step << ".vtu";
     const std::string directory = parameters.output.directory + "/";
-    {
-      std::ofstream file(directory + name.str() + ".tmp");
-      data_out.write_vtu(file);
-    }
-    std::filesystem::rename(directory + name.str() + ".tmp", directory + name.str());
+    write_atomically(directory + name.str(),
+                     [&](std::ostream &file) { data_out.write_vtu(file); });
 
     vtu_records.emplace_back(time, name.str());
-    {
-      std::ofstream pvd(directory + "solution.pvd.tmp");
+    write_atomically(directory + "solution.pvd", [&](std::ostream &pvd) {
       DataOutBase::write_pvd_record(pvd, vtu_records);
-    }
-    std::filesystem::rename(directory + "solution.pvd.tmp", directory + "solution.pvd");
+    });
   }
 
 

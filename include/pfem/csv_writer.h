@@ -2,6 +2,7 @@
 #define pfem_csv_writer_h
 
 #include <fstream>
+#include <functional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -44,7 +45,17 @@ namespace PFEM
     std::size_t   n_columns = 0;
   };
 
-  /// `name,value` rows written in one go (to a temporary name, then renamed).
+  /**
+   * Write a whole file through `write`, into `filename.tmp`, and rename it to
+   * `filename` once it is complete, so that a file under its final name is
+   * never half-written. Throws InputError if the file cannot be written.
+   */
+  void
+  write_atomically(const std::string                         &filename,
+                   const std::function<void(std::ostream &)> &write,
+                   const std::ios::openmode                   mode = std::ios::out);
+
+  /// `name,value` rows written in one go (with write_atomically()).
   void
   write_summary(const std::string                                      &filename,
                 const std::vector<std::pair<std::string, std::string>> &rows);
