@@ -171,7 +171,7 @@ namespace PFEM
     const double rate   = std::max(input.strain_rate, 0.);
     const double dI_de  = std::sqrt(3.) * d * std::sqrt(rho_s / p);
     const double I      = dI_de * rate;
-    const double mu     = mu_s + (mu_2 - mu_s) * I / (I + i0);
+    const double mu     = friction(I);
     const double dmu_dI = (mu_2 - mu_s) * i0 / std::pow(I + i0, 2);
     const double dI_dp  = -0.5 * I / p;
     return {std::sqrt(3.) * mu * p,
@@ -182,13 +182,20 @@ namespace PFEM
 
 
   double
+  MuIRheology::friction(const double I) const
+  {
+    return mu_s + (mu_2 - mu_s) * I / (I + i0);
+  }
+
+
+
+  double
   MuIRheology::friction_coefficient(const RheologyInput &input) const
   {
     if (input.pressure <= 0.)
       return mu_s;
-    const double I = std::sqrt(3.) * d * std::sqrt(rho_s / input.pressure) *
-                     std::max(input.strain_rate, 0.);
-    return mu_s + (mu_2 - mu_s) * I / (I + i0);
+    return friction(std::sqrt(3.) * d * std::sqrt(rho_s / input.pressure) *
+                    std::max(input.strain_rate, 0.));
   }
 
 

@@ -247,6 +247,10 @@ namespace PFEM
     strength(const RheologyInput &input) const override;
 
   private:
+    /// mu(I) at an inertial number I.
+    double
+    friction(const double I) const;
+
     const double mu_s, mu_2, i0, d, rho_s;
   };
 
