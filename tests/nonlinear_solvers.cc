@@ -71,21 +71,11 @@ namespace
     GridGenerator::subdivided_hyper_rectangle_with_simplices(
       triangulation, {32, 16}, Point<dim>(0., 0.), Point<dim>(length, height));
 
-    Parameters::FlowSolver parameters;
-    parameters.discretisation           = Discretisation::p1p1_pspg;
-    parameters.pspg_viscous_constant    = 4.;
-    parameters.pspg_inertia_constant    = 2.;
-    parameters.pspg_inertia_residual    = false;
+    // Defaults: P1-P1 PSPG (symmetric), Eigen LDLT, Anderson depth 5.
+    Parameters::FlowSolver parameters   = PFEMTests::default_flow_solver_parameters();
     parameters.nonlinear_tolerance      = 1e-8;
     parameters.max_nonlinear_iterations = 2000;
     parameters.anderson_acceleration    = anderson;
-    parameters.anderson_depth           = 5;
-    parameters.linear_solver            = LinearSolverKind::direct;
-    parameters.direct_solver_package    = "Eigen_LDLT";
-    parameters.reuse_factorisation      = false;
-    parameters.linear_tolerance         = 1e-10;
-    parameters.max_linear_iterations    = 1000;
-    parameters.ilu_fill                 = 1;
 
     Regularisation regularisation;
     regularisation.min_strain_rate = 1e-3;

@@ -42,21 +42,13 @@ namespace
   Parameters::FlowSolver
   solver_parameters(const Discretisation discretisation)
   {
-    Parameters::FlowSolver parameters;
+    Parameters::FlowSolver parameters   = PFEMTests::default_flow_solver_parameters();
     parameters.discretisation           = discretisation;
-    parameters.pspg_viscous_constant    = 4.;
-    parameters.pspg_inertia_constant    = 2.;
     parameters.pspg_inertia_residual    = true;
     parameters.nonlinear_tolerance      = 1e-8;
     parameters.max_nonlinear_iterations = 20;
     parameters.anderson_acceleration    = false;
-    parameters.anderson_depth           = 5;
-    parameters.reuse_factorisation      = false;
-    parameters.linear_solver            = LinearSolverKind::direct;
     parameters.direct_solver_package    = "Amesos_Klu";
-    parameters.linear_tolerance         = 1e-10;
-    parameters.max_linear_iterations    = 1000;
-    parameters.ilu_fill                 = 1;
     return parameters;
   }
 

@@ -8,6 +8,9 @@
 
 #include <deal.II/base/logstream.h>
 #include <deal.II/base/mpi.h>
+#include <deal.II/base/parameter_handler.h>
+
+#include <pfem/parameters.h>
 
 #include <fstream>
 #include <iomanip>
@@ -37,6 +40,19 @@ namespace PFEMTests
   check(const bool condition)
   {
     return condition ? "yes" : "NO";
+  }
+
+  /// The flow solver parameters as declared (the defaults of the .prm
+  /// files), for tests that set only what they check. New entries get their
+  /// default here instead of an uninitialised value.
+  inline PFEM::Parameters::FlowSolver
+  default_flow_solver_parameters()
+  {
+    dealii::ParameterHandler prm;
+    PFEM::Parameters::declare(prm);
+    PFEM::Parameters parameters;
+    parameters.parse(prm);
+    return parameters.solver;
   }
 } // namespace PFEMTests
 
