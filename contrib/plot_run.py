@@ -15,7 +15,6 @@ Usage: contrib/plot_run.py RUN_DIR...            (figures into each RUN_DIR)
        contrib/plot_run.py --table TABLE.csv --out FIGURE.png
 """
 import argparse
-import csv
 import math
 import os
 import re
@@ -26,12 +25,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def read_csv(path):
-    with open(path) as f:
-        return list(csv.DictReader(line for line in f if not line.startswith("#")))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from validate_columns import ROOT, measured_deposit, read_csv  # noqa: E402
 
 
 def read_parameters(run_dir):
@@ -48,17 +43,6 @@ def read_parameters(run_dir):
                 key, value = line[4:].split("=", 1)
                 values["/".join(sections + [key.strip()])] = value.strip()
     return values
-
-
-def measured(scene_name):
-    """(l_inf, h_inf) in m of the calibration experiment, or None."""
-    match = re.match(r"(kcl|al2o3)_test(\d+)$", scene_name)
-    if not match:
-        return None
-    for row in read_csv(os.path.join(ROOT, "contrib", "data", "calibration_results.csv")):
-        if row["material"].lower() == match.group(1) and int(row["test"]) == int(match.group(2)):
-            return 1e-3 * float(row["l_inf_mm"]), 1e-3 * float(row["h_inf_mm"])
-    return None
 
 
 def save(figure, path):
@@ -81,15 +65,15 @@ def plot_deposit(run_dir, name):
               [float(r["y_m"]) * 1e3 for r in profile], "C0-", label="simulated surface")
     axes.plot([1e3 * summary["l_inf_m"]], [0], "C0o", label="simulated l_inf, h_inf")
     axes.axhline(1e3 * summary["h_inf_m"], color="C0", lw=0.5)
-    known = measured(name)
+    known = measured_deposit(name)  # [mm]
     if known:
-        axes.plot([1e3 * known[0]], [0], "rx", ms=9, label="measured l_inf, h_inf")
-        axes.axhline(1e3 * known[1], color="r", lw=0.8, ls=":")
+        axes.plot([known[0]], [0], "rx", ms=9, label="measured l_inf, h_inf")
+        axes.axhline(known[1], color="r", lw=0.8, ls=":")
     axes.set_xlabel("x [mm]")
     axes.set_ylabel("y [mm]")
     axes.set_title(name)
     axes.set_aspect("equal")
-    axes.set_xlim(0, 1e3 * max(summary["l_inf_m"], known[0] if known else 0, l_i) * 1.1)
+    axes.set_xlim(0, max(1e3 * summary["l_inf_m"], known[0] if known else 0, 1e3 * l_i) * 1.1)
     axes.set_ylim(-2, 1e3 * max(h_i, summary["h_inf_m"]) * 1.2)
     axes.legend(fontsize=7, loc="upper right")
     save(figure, os.path.join(run_dir, "deposit.png"))

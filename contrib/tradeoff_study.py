@@ -32,11 +32,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 ROOT = validate_columns.ROOT
 
 
-def knobs(spacings):
-    """(name, entry, values, base value) of every knob of the study."""
-    return [
-        ("h", "Remeshing/Particle spacing", spacings, spacings[len(spacings) // 2]),
-        ("dt_max", "Time stepping/Maximum time step", ["4e-4", "2e-4", "1e-4", "5e-5"], "1e-4"),
+def knobs(spacings, quick):
+    """(name, entry, values, base value) of every knob of the study. --quick:
+    the coarse spacings, two steps and the knobs that are cheap to vary."""
+    dt_values = ["5e-4", "2.5e-4"] if quick else ["4e-4", "2e-4", "1e-4", "5e-5"]
+    all_knobs = [
+        ("h", "Remeshing/Particle spacing", spacings,
+         spacings[0] if quick else spacings[len(spacings) // 2]),
+        ("dt_max", "Time stepping/Maximum time step", dt_values, dt_values[0] if quick else "1e-4"),
         ("discretisation", "Flow solver/Discretisation", ["P1-P1 PSPG", "Taylor-Hood"],
          "P1-P1 PSPG"),
         ("tolerance", "Flow solver/Nonlinear tolerance", ["1e-2", "1e-3", "1e-4", "1e-6"], "1e-4"),
@@ -45,9 +48,14 @@ def knobs(spacings):
         ("eps_min", "Material/Viscosity regularisation/Minimum strain rate",
          ["1e-4", "1e-3", "1e-2"], "1e-3"),
     ]
+    if quick:
+        all_knobs = [k for k in all_knobs if k[0] not in ("discretisation", "eps_min")]
+    return all_knobs
 
 
 def grid(all_knobs, full):
+    """The runs, and the reference: the base point with the smallest spacing,
+    time step and tolerance of the grid."""
     base = {name: b for name, _, _, b in all_knobs}
     points = []
     if full:
@@ -57,7 +65,8 @@ def grid(all_knobs, full):
         points.append(dict(base))
         for name, _, values, b in all_knobs:
             points += [dict(base, **{name: v}) for v in values if v != b]
-    finest = dict(base, h=min(all_knobs[0][2], key=float), dt_max="5e-5", tolerance="1e-6")
+    finest = dict(base, **{name: min(values, key=float) for name, _, values, _ in all_knobs
+                           if name in ("h", "dt_max", "tolerance")})
     if finest not in points:
         points.append(finest)
     return points, finest
@@ -110,19 +119,8 @@ def main():
     args = parser.parse_args()
 
     spacings = ["5e-3", "3e-3"] if args.quick else args.spacings.split(",")
-    all_knobs = knobs(spacings)
-    if args.quick:
-        all_knobs = [k if k[0] != "dt_max" else ("dt_max", k[1], ["5e-4", "2.5e-4"], "5e-4")
-                     for k in all_knobs]
-        all_knobs = [k for k in all_knobs if k[0] in ("h", "dt_max", "tolerance", "alpha",
-                                                      "nonlinear_solver")]
-        all_knobs = [k if k[0] != "h" else ("h", k[1], spacings, "5e-3") for k in all_knobs]
+    all_knobs = knobs(spacings, args.quick)
     points, finest = grid(all_knobs, args.grid == "full")
-    if args.quick:
-        finest = dict(finest, dt_max="2.5e-4")
-        points = [p for p in points if p.get("dt_max") != "5e-5"]
-        if finest not in points:
-            points.append(finest)
     entries = {name: entry for name, entry, _, _ in all_knobs}
     scene_name = os.path.splitext(os.path.basename(args.scene))[0]
     out = os.path.join(args.out, scene_name)

@@ -41,11 +41,16 @@ def read_csv(path):
         return list(csv.DictReader(line for line in f if not line.startswith("#")))
 
 
-def measured_deposits():
-    """{(material, test): (l_inf_mm, h_inf_mm)} of the calibration experiments."""
-    rows = read_csv(os.path.join(ROOT, "contrib", "data", "calibration_results.csv"))
-    return {(r["material"].lower(), int(r["test"])): (float(r["l_inf_mm"]), float(r["h_inf_mm"]))
-            for r in rows}
+def measured_deposit(scene_name):
+    """(l_inf_mm, h_inf_mm) measured for a scene named kcl_testNN or
+    al2o3_testNN, if it is a calibration experiment; else None."""
+    match = re.match(r"(kcl|al2o3)_test(\d+)$", scene_name)
+    if not match:
+        return None
+    for r in read_csv(os.path.join(ROOT, "contrib", "data", "calibration_results.csv")):
+        if (r["material"].lower(), int(r["test"])) == (match.group(1), int(match.group(2))):
+            return float(r["l_inf_mm"]), float(r["h_inf_mm"])
+    return None
 
 
 def scene_entry(prm_text, name):
@@ -86,7 +91,7 @@ def run_scene(binary, prm_file, directory, overrides, rerun, collect_only=False)
     return "ok", summary
 
 
-def table_row(prm_file, label, overrides, outcome, summary, measured):
+def table_row(prm_file, label, overrides, outcome, summary):
     name = os.path.splitext(os.path.basename(prm_file))[0]
     row = dict.fromkeys(COLUMNS, "")
     row.update(scene=name, label=label, a_i="%.2f" % aspect_ratio(prm_file, overrides),
@@ -98,9 +103,9 @@ def table_row(prm_file, label, overrides, outcome, summary, measured):
                    steps="%d" % summary["steps"], step_cuts="%d" % summary["step_cuts"],
                    nonlinear_iterations="%d" % summary["nonlinear_iterations"],
                    wall_time_s="%.0f" % summary["wall_time_s"])
-    match = re.match(r"(kcl|al2o3)_test(\d+)$", name)
-    if match and (match.group(1), int(match.group(2))) in measured:
-        l_m, h_m = measured[(match.group(1), int(match.group(2)))]
+    measured = measured_deposit(name)
+    if measured:
+        l_m, h_m = measured
         row.update(l_inf_measured_mm="%g" % l_m, h_inf_measured_mm="%g" % h_m)
         if summary:
             row.update(l_inf_error_pct="%+.1f" % (100 * (l_inf / l_m - 1)),
@@ -110,7 +115,6 @@ def table_row(prm_file, label, overrides, outcome, summary, measured):
 
 def run_all(scenes, label, overrides, jobs, build, out, rerun, collect_only=False):
     binary = os.path.join(build, "step-pfem")
-    measured = measured_deposits()
     rows = [None] * len(scenes)
     with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
         futures = {}
@@ -122,7 +126,7 @@ def run_all(scenes, label, overrides, jobs, build, out, rerun, collect_only=Fals
         for future in concurrent.futures.as_completed(futures):
             i = futures[future]
             outcome, summary = future.result()
-            rows[i] = table_row(scenes[i], label, overrides, outcome, summary, measured)
+            rows[i] = table_row(scenes[i], label, overrides, outcome, summary)
             print("%-22s %-24s %s" % (rows[i]["scene"], label, " ".join(
                 "%s=%s" % (k, rows[i][k]) for k in ("l_inf_mm", "h_inf_mm", "l_inf_error_pct",
                                                     "h_inf_error_pct", "wall_time_s", "outcome"))),
