@@ -1221,7 +1221,7 @@ namespace PFEM
 
   template <int dim>
   void
-  FlowSolver<dim>::cell_strain_rate_and_viscosity(
+  FlowSolver<dim>::cell_rheology_fields(
     Vector<float> &strain_rate,
     Vector<float> &viscosity,
     Vector<float> &friction) const

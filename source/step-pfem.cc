@@ -355,7 +355,7 @@ namespace PFEM
   PFEMProblem::accumulate_strain(const double dt)
   {
     Vector<float> cell_rate, cell_viscosity, cell_friction;
-    flow_solver.cell_strain_rate_and_viscosity(cell_rate, cell_viscosity, cell_friction);
+    flow_solver.cell_rheology_fields(cell_rate, cell_viscosity, cell_friction);
     std::vector<double> rate_integral(mesh.particle_of_vertex.size(), 0.);
     std::vector<double> area(mesh.particle_of_vertex.size(), 0.);
     for (const auto &cell : mesh.triangulation.active_cell_iterators())
@@ -760,7 +760,7 @@ namespace PFEM
   {
     TimerOutput::Scope t(timer, "5 output");
     Vector<float> strain_rate, viscosity, friction;
-    flow_solver.cell_strain_rate_and_viscosity(strain_rate, viscosity, friction);
+    flow_solver.cell_rheology_fields(strain_rate, viscosity, friction);
 
     std::vector<std::string> names(dim, "velocity");
     names.emplace_back("pressure");

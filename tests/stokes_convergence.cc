@@ -400,7 +400,7 @@ namespace
 
     Vector<float> cell_strain_rate, cell_viscosity;
     Vector<float> cell_friction;
-    solver.cell_strain_rate_and_viscosity(cell_strain_rate, cell_viscosity, cell_friction);
+    solver.cell_rheology_fields(cell_strain_rate, cell_viscosity, cell_friction);
     if (std::abs(cell_viscosity.linfty_norm() - viscosity) > 1e-6 * viscosity)
       deallog << "wrong cell viscosity " << cell_viscosity.linfty_norm()
               << std::endl;

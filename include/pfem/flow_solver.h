@@ -116,7 +116,7 @@ namespace PFEM
     /// coefficient of the last iterate (for output and for the particle
     /// state).
     void
-    cell_strain_rate_and_viscosity(Vector<float> &strain_rate,
+    cell_rheology_fields(Vector<float> &strain_rate,
                                    Vector<float> &viscosity,
                                    Vector<float> &friction) const;
 
