@@ -15,6 +15,7 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import validate_columns  # noqa: E402
+from benchmark import machine  # noqa: E402
 
 ROOT = validate_columns.ROOT
 LAWS = [("flow_formulation", []),
@@ -50,7 +51,7 @@ def main():
              "Tests 1-3 of each material with the published constants (not re-tuned), "
              "h = 1.5 mm, dt_max = 1e-4 s, t/tau_c = 4, door removed at t = 0. "
              "Written by `contrib/calibrate.py`. Wall times: one thread per run, two runs "
-             "sharing the two cores of the machine.", "",
+             "sharing the two cores of the machine (%s)." % machine(), "",
              "| law | scene | a_i | l_inf [mm] | measured | error | h_inf [mm] | measured | error "
              "| volume change | steps | wall time [s] | target |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]

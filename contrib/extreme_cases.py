@@ -19,6 +19,9 @@ import os
 import subprocess
 import sys
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from benchmark import machine  # noqa: E402
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BASE = os.path.join(ROOT, "prm", "column_collapse", "kcl_test01.prm")
 COARSE = ["Remeshing/Particle spacing=5e-3", "Time stepping/Maximum time step=5e-4"]
@@ -122,7 +125,7 @@ def main():
     lines = ["# Extreme cases", "",
              "The coarse KCl test-1 column (h = 5 mm, dt_max = 5e-4 s, t/tau_c = 4, flow "
              "formulation b1 = 1.13) with one group of entries at an end of its range. "
-             "Written by `contrib/extreme_cases.py`.", "",
+             "Written by `contrib/extreme_cases.py`. Machine: %s." % machine(), "",
              "| case | what | outcome | steps | t [s] | step cuts | volume change "
              "| particle change | max velocity [m/s] |",
              "|---|---|---|---|---|---|---|---|---|"]

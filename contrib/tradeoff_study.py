@@ -23,6 +23,7 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import validate_columns  # noqa: E402
+from benchmark import machine  # noqa: E402
 
 import matplotlib  # noqa: E402
 
@@ -174,9 +175,9 @@ def main():
     lines = ["# Speed-accuracy trade: %s%s" % (scene_name, " (quick grid)" if args.quick else ""), "",
              "Written by `contrib/tradeoff_study.py %s%s`. One knob varied at a time around "
              "the base point; the reference is the finest run. Pareto front (wall time "
-             "against profile difference) marked with *. Figure: `%s`." % (
+             "against profile difference) marked with *. Figure: `%s`. Machine: %s." % (
                  os.path.relpath(args.scene, ROOT), " --quick" if args.quick else "",
-                 os.path.relpath(png, ROOT)), "",
+                 os.path.relpath(png, ROOT), machine()), "",
              "| " + " | ".join(columns) + " | front |", "|" + "---|" * (len(columns) + 1)]
     for i, r in enumerate(table):
         lines.append("| " + " | ".join(str(r[c]) for c in columns) + " | %s |" %
