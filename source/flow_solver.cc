@@ -271,6 +271,7 @@ namespace PFEM
 
     dof_handler.reinit(triangulation);
     dof_handler.distribute_dofs(fe);
+    lagged_stabilisation.assign(triangulation.n_active_cells(), 0.);
     // KLU orders the matrix itself (AMD): renumbering only costs set-up time
     // there (measured). ILU needs a bandwidth-reducing order.
     if (parameters.linear_solver == LinearSolverKind::iterative)
@@ -435,6 +436,22 @@ namespace PFEM
     const double h = longest_edge(cell);
     return 1. / (parameters.pspg_viscous_constant * mean_viscosity / (h * h) +
                  parameters.pspg_inertia_constant * inertia_coefficient);
+  }
+
+
+
+  template <int dim>
+  double
+  FlowSolver<dim>::step_stabilisation_parameter(
+    const typename DoFHandler<dim>::active_cell_iterator &cell,
+    const double                                          mean_viscosity)
+  {
+    if (!parameters.lag_stabilisation)
+      return stabilisation_parameter(cell, mean_viscosity);
+    double &tau = lagged_stabilisation[cell->active_cell_index()];
+    if (first_iteration)
+      tau = stabilisation_parameter(cell, mean_viscosity);
+    return tau;
   }
 
 
@@ -618,7 +635,7 @@ namespace PFEM
     if (!std::isfinite(viscosity_integral))
       throw NumericalFailure("the rheology gave a non-finite viscosity");
     const double tau =
-      stabilisation_parameter(cell, viscosity_integral / measure);
+      step_stabilisation_parameter(cell, viscosity_integral / measure);
     evaluate_explicit_terms();
 
     scratch.matrix = 0.;
@@ -1147,6 +1164,7 @@ namespace PFEM
     for (unsigned int k = 1; k <= max_iterations; ++k)
       {
         report.nonlinear_iterations = k;
+        first_iteration             = k == 1;
         try
           {
             const auto scope = timer_scope("3b assembly");

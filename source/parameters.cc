@@ -342,6 +342,18 @@ namespace PFEM
                         "consistent (free fall is exact), non-symmetric "
                         "matrix. false: symmetric quasi-definite matrix "
                         "(allows Eigen_LDLT), still exact for hydrostatics.");
+      prm.declare_entry("Lag stabilisation",
+                        "true",
+                        Patterns::Bool(),
+                        "true: the PSPG parameter tau_K of each cell is "
+                        "computed once per solve, from the first nonlinear "
+                        "iterate (v_n, p_n), and kept over the iterations. "
+                        "false: recomputed from each iterate. Recomputing "
+                        "it couples tau_K, the pressure and a pressure-"
+                        "dependent viscosity: where the frictional strength "
+                        "vanishes (tension near the free surface) the "
+                        "iteration then cycles instead of converging, and "
+                        "tall columns stall at start-up (doc/results.md).");
       prm.declare_entry("Nonlinear tolerance",
                         "1e-4",
                         Patterns::Double(0.),
@@ -541,6 +553,7 @@ namespace PFEM
     solver.pspg_viscous_constant    = prm.get_double("PSPG viscous constant");
     solver.pspg_inertia_constant    = prm.get_double("PSPG inertia constant");
     solver.pspg_inertia_residual    = prm.get_bool("PSPG inertia residual");
+    solver.lag_stabilisation        = prm.get_bool("Lag stabilisation");
     solver.nonlinear_tolerance      = prm.get_double("Nonlinear tolerance");
     solver.max_nonlinear_iterations = prm.get_integer("Maximum nonlinear iterations");
     solver.anderson_acceleration    = prm.get("Nonlinear solver") == "Anderson";

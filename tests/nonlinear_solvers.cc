@@ -144,9 +144,9 @@ main(int argc, char **argv)
   Vector<double> difference = picard.solution;
   difference -= anderson.solution;
   const double relative_difference = difference.l2_norm() / picard.solution.l2_norm();
-  deallog << "centre velocity within 2% of the exact plug (both): "
-          << PFEMTests::check(std::abs(picard.centre_velocity / u_plug - 1.) < 0.02 &&
-                              std::abs(anderson.centre_velocity / u_plug - 1.) < 0.02)
+  deallog << "centre velocity within 0.2% of the exact plug (both): "
+          << PFEMTests::check(std::abs(picard.centre_velocity / u_plug - 1.) < 2e-3 &&
+                              std::abs(anderson.centre_velocity / u_plug - 1.) < 2e-3)
           << std::endl;
   deallog << "Picard and Anderson solutions agree to 1e-5: "
           << PFEMTests::check(relative_difference < 1e-5) << std::endl;

@@ -189,6 +189,14 @@ namespace PFEM
     assemble_cell_system(
       const typename DoFHandler<dim>::active_cell_iterator &cell);
 
+    /// tau_K for this iteration: from the step's first iterate if the
+    /// parameters lag it (Flow solver/Lag stabilisation), else from this
+    /// iterate.
+    double
+    step_stabilisation_parameter(
+      const typename DoFHandler<dim>::active_cell_iterator &cell,
+      const double mean_viscosity);
+
     /// f + rho/dt v_n and p_n at the quadrature points.
     void
     evaluate_explicit_terms();
@@ -254,6 +262,12 @@ namespace PFEM
     Vector<double> previous_values;
 
     std::vector<bool> is_velocity_dof;
+
+    /// True in the first nonlinear iteration of a solve.
+    bool first_iteration = false;
+
+    /// tau_K of each cell, from the first iteration of the solve.
+    std::vector<double> lagged_stabilisation;
 
     /// Mean accumulated strain of each cell's vertices (empty: zero).
     std::vector<double> cell_accumulated_strain;
