@@ -8,7 +8,8 @@ steps, step cuts, nonlinear iterations and the wall time.
 
 Usage:
   contrib/validate_columns.py [--jobs N] [--build DIR] [--out DIR] [--label L]
-                              [--set Section/Entry=value]... [--table FILE.md]
+                              [--set Section/Entry=value]... [--preset FILE.prm]...
+                              [--table FILE.md]
                               [--csv FILE.csv] [--rerun] SCENE.prm...
 
 Unless --no-plots: contrib/plot_run.py draws deposit.png and history.png in
@@ -70,14 +71,15 @@ def aspect_ratio(prm_file, overrides):
     return height / width if width and height else float("nan")
 
 
-def run_scene(binary, prm_file, directory, overrides, rerun, collect_only=False):
-    """Run one scene unless its summary exists; return (outcome, summary dict)."""
+def run_scene(binary, prm_file, directory, overrides, rerun, collect_only=False, presets=()):
+    """Run one scene (followed by the preset files) unless its summary exists;
+    return (outcome, summary dict)."""
     summary_file = os.path.join(directory, "summary.csv")
     if collect_only and not os.path.exists(summary_file):
         return "not run", {}
     if rerun or not os.path.exists(summary_file):
         os.makedirs(directory, exist_ok=True)
-        command = [binary, prm_file, "--quiet", "--overwrite",
+        command = [binary, prm_file] + list(presets) + ["--quiet", "--overwrite",
                    "--set", "Output/Directory=" + directory]
         for o in overrides:
             command += ["--set", o]
@@ -113,7 +115,8 @@ def table_row(prm_file, label, overrides, outcome, summary):
     return row
 
 
-def run_all(scenes, label, overrides, jobs, build, out, rerun, collect_only=False):
+def run_all(scenes, label, overrides, jobs, build, out, rerun, collect_only=False,
+            presets=()):
     binary = os.path.join(build, "step-pfem")
     rows = [None] * len(scenes)
     with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
@@ -122,7 +125,7 @@ def run_all(scenes, label, overrides, jobs, build, out, rerun, collect_only=Fals
             name = os.path.splitext(os.path.basename(prm_file))[0]
             directory = os.path.abspath(os.path.join(out, label, name))
             futures[pool.submit(run_scene, binary, prm_file, directory, overrides, rerun,
-                                collect_only)] = i
+                                collect_only, presets)] = i
         for future in concurrent.futures.as_completed(futures):
             i = futures[future]
             outcome, summary = future.result()
@@ -171,6 +174,8 @@ def main():
     parser.add_argument("--out", default=os.path.join(ROOT, "runs", "validation"))
     parser.add_argument("--label", default="default")
     parser.add_argument("--set", action="append", default=[], dest="overrides")
+    parser.add_argument("--preset", action="append", default=[], dest="presets",
+                        help="a parameter file read after each scene (repeatable)")
     parser.add_argument("--table", default=None, help="Markdown table to write")
     parser.add_argument("--csv", default=None, help="CSV table to write")
     parser.add_argument("--rerun", action="store_true")
@@ -180,7 +185,7 @@ def main():
 
     start = time.time()
     rows = run_all(args.scenes, args.label, args.overrides, args.jobs, args.build,
-                   args.out, args.rerun)
+                   args.out, args.rerun, presets=[os.path.abspath(p) for p in args.presets])
     if args.csv:
         write_csv(rows, args.csv)
     if not args.no_plots:

@@ -711,21 +711,33 @@ namespace PFEM
   Parameters
   read_parameters(const std::string &filename, const std::vector<std::string> &overrides)
   {
-    if (!std::filesystem::is_regular_file(filename))
-      throw InputError("cannot open parameter file '" + filename +
-                       "': no such file (or not a regular file)");
-    if (!std::ifstream(filename))
-      throw InputError("cannot read parameter file '" + filename + "'");
+    return read_parameters(std::vector<std::string>{filename}, overrides);
+  }
 
+
+
+  Parameters
+  read_parameters(const std::vector<std::string> &filenames,
+                  const std::vector<std::string> &overrides)
+  {
+    AssertThrow(!filenames.empty(), ExcMessage("no parameter file"));
     ParameterHandler prm;
     Parameters::declare(prm);
-    try
+    for (const std::string &filename : filenames)
       {
-        prm.parse_input(filename, "", /*skip_undefined=*/false, /*assert_mandatory=*/false);
-      }
-    catch (const ExceptionBase &e)
-      {
-        throw InputError(filename + ": " + one_line(e));
+        if (!std::filesystem::is_regular_file(filename))
+          throw InputError("cannot open parameter file '" + filename +
+                           "': no such file (or not a regular file)");
+        if (!std::ifstream(filename))
+          throw InputError("cannot read parameter file '" + filename + "'");
+        try
+          {
+            prm.parse_input(filename, "", /*skip_undefined=*/false, /*assert_mandatory=*/false);
+          }
+        catch (const ExceptionBase &e)
+          {
+            throw InputError(filename + ": " + one_line(e));
+          }
       }
 
     for (const auto &assignment : overrides)
@@ -738,7 +750,7 @@ namespace PFEM
       }
     catch (const InputError &e)
       {
-        throw InputError(filename + ": " + e.what());
+        throw InputError(filenames.front() + ": " + e.what());
       }
     std::ostringstream text;
     prm.print_parameters(text, ParameterHandler::ShortPRM);

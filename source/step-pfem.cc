@@ -1039,8 +1039,8 @@ main(int argc, char **argv)
 {
   dealii::Utilities::MPI::MPI_InitFinalize mpi(argc, argv, 1);
   const std::string usage =
-    "usage: step-pfem scene.prm [--set \"Section/Entry=value\"]... [--overwrite] "
-    "[--restart] [--quiet]";
+    "usage: step-pfem scene.prm [preset.prm]... [--set \"Section/Entry=value\"]... "
+    "[--overwrite] [--restart] [--quiet]";
   if (argc == 2 && (std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h"))
     {
       std::cout << usage << "\n       step-pfem --print-parameters | --describe-parameters"
@@ -1049,6 +1049,8 @@ main(int argc, char **argv)
                 << "--print-parameters writes a parameter file with every entry, its "
                 << "default and documentation; --describe-parameters gives the allowed "
                 << "values (both in doc/parameters.md).\n"
+                << "Further parameter files (such as prm/presets/fast.prm) override "
+                << "the entries they set, in order.\n"
                 << "--set overrides one entry (repeatable); --overwrite replaces the "
                 << "results of an earlier run in the output directory; --restart "
                 << "continues the run from the checkpoint there; --quiet prints no "
@@ -1068,15 +1070,19 @@ main(int argc, char **argv)
                              dealii::ParameterHandler::Description);
       return 0;
     }
-  // step-pfem scene.prm [--set "Section/Entry=value"]... [--overwrite]
-  //           [--restart] [--quiet]
-  std::vector<std::string> overrides;
+  // step-pfem scene.prm [preset.prm]... [--set "Section/Entry=value"]...
+  //           [--overwrite] [--restart] [--quiet]
+  std::vector<std::string> files, overrides;
   PFEM::RunOptions         options;
   bool                     well_formed = argc >= 2 && argv[1][0] != '-';
+  if (well_formed)
+    files.emplace_back(argv[1]);
   for (int i = 2; well_formed && i < argc; ++i)
     {
       const std::string argument = argv[i];
-      if (argument == "--set" && i + 1 < argc)
+      if (!argument.empty() && argument[0] != '-')
+        files.push_back(argument);
+      else if (argument == "--set" && i + 1 < argc)
         overrides.emplace_back(argv[++i]);
       else if (argument == "--overwrite")
         overrides.emplace_back("Output/Overwrite=true");
@@ -1094,7 +1100,7 @@ main(int argc, char **argv)
     }
   try
     {
-      const PFEM::Parameters parameters = PFEM::read_parameters(argv[1], overrides);
+      const PFEM::Parameters parameters = PFEM::read_parameters(files, overrides);
       PFEM::PFEMProblem      problem(parameters, options);
       if (!problem.run())
         {

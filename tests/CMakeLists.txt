@@ -39,6 +39,16 @@ add_test(NAME step_pfem_set_override
           --set "Output/Print interval=0" --set "Checks/Bounds=steps >= 3; steps <= 3"
           --overwrite
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# A preset file read after the scene sets the bounds (printed as "check ...")
+# and an end time of 10 steps; --set comes last and cuts it to 3 steps.
+add_test(NAME step_pfem_preset
+  COMMAND step-pfem ${CMAKE_CURRENT_SOURCE_DIR}/hydrostatic_column.prm
+          ${CMAKE_CURRENT_SOURCE_DIR}/data/preset_short.prm
+          --set "Time stepping/End time=0.003" --set "Output/Directory=preset"
+          --set "Output/Print interval=0" --overwrite
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(step_pfem_preset PROPERTIES
+  PASS_REGULAR_EXPRESSION "check steps <= 3: yes")
 pfem_expect_failure(step_pfem_set_bad_value
   "--set 'Remeshing/Alpha=abc': The string <abc> does not match"
   ${CMAKE_CURRENT_SOURCE_DIR}/hydrostatic_column.prm --set Remeshing/Alpha=abc)

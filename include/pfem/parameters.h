@@ -189,6 +189,15 @@ namespace PFEM
   Parameters
   read_parameters(const std::string              &filename,
                   const std::vector<std::string> &overrides = {});
+
+  /**
+   * The same for a scene file followed by further files (presets such as
+   * prm/presets/fast.prm): each sets only some entries, and a later file
+   * overrides an earlier one. The overrides come last.
+   */
+  Parameters
+  read_parameters(const std::vector<std::string> &filenames,
+                  const std::vector<std::string> &overrides);
 } // namespace PFEM
 
 #endif

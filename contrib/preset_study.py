@@ -1,0 +1,95 @@
+#!/usr/bin/python3
+"""The presets of prm/presets/ (fast, balanced, reference) on low and high columns.
+
+Runs every scene with each preset file through contrib/validate_columns.py
+(in parallel; runs whose summary.csv exists in --out are not repeated) and
+writes doc/presets.md: per scene and preset l_inf, h_inf, their difference to
+the reference preset, the error against the measurement, the volume change,
+steps, iterations and wall time, and the time as a fraction of the
+reference's.
+Usage: contrib/preset_study.py [SCENE.prm...] [--set Section/Entry=value]...
+                               [--jobs N] [--build DIR] [--out DIR] [--collect-only]
+Default scenes: tests 1 (a_i ~ 0.7) and 3 (a_i ~ 5) of both materials, with the
+strain-rate dependent law.
+"""
+import argparse
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import validate_columns  # noqa: E402
+from benchmark import machine  # noqa: E402
+
+ROOT = validate_columns.ROOT
+PRESETS = ["fast", "balanced", "reference"]
+DEFAULT_SCENES = [os.path.join(ROOT, "prm", "column_collapse", "%s_test%02d.prm" % (m, t))
+                  for t in (1, 3) for m in ("kcl", "al2o3")]
+DEFAULT_SETTINGS = ["Material/Rheology=strain-rate dependent"]
+
+
+def preset_file(name):
+    return os.path.join(ROOT, "prm", "presets", name + ".prm")
+
+
+def percent(value, reference):
+    return "%+.1f%%" % (100 * (value / reference - 1))
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenes", nargs="*", default=DEFAULT_SCENES)
+    parser.add_argument("--set", action="append", default=None, dest="overrides")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count())
+    parser.add_argument("--build", default=os.path.join(ROOT, "build"))
+    parser.add_argument("--out", default=os.path.join(ROOT, "runs", "presets"))
+    parser.add_argument("--collect-only", action="store_true")
+    args = parser.parse_args()
+    overrides = DEFAULT_SETTINGS if args.overrides is None else args.overrides
+
+    rows = {}
+    for preset in PRESETS:
+        for row in validate_columns.run_all(args.scenes, preset, overrides, args.jobs,
+                                            args.build, args.out, rerun=False,
+                                            collect_only=args.collect_only,
+                                            presets=[preset_file(preset)]):
+            rows[(row["scene"], preset)] = row
+
+    lines = ["# Presets", "",
+             "`prm/presets/{fast,balanced,reference}.prm`, read after the scene "
+             "(`step-pfem SCENE.prm prm/presets/fast.prm`). Settings: %s. Written by "
+             "`contrib/preset_study.py %s`. One thread per run, two runs at a time (%s)."
+             % (", ".join(overrides) or "the scenes' own", " ".join(sys.argv[1:]), machine()),
+             "",
+             "| scene | a_i | preset | l_inf [mm] | vs reference | h_inf [mm] | vs reference "
+             "| l_inf vs measured | h_inf vs measured | volume change | steps | iterations "
+             "| wall time [s] | time / reference |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for scene in (os.path.splitext(os.path.basename(s))[0] for s in args.scenes):
+        reference = rows[(scene, "reference")]
+        for preset in PRESETS:
+            r = rows[(scene, preset)]
+            if r["outcome"] != "ok":
+                lines.append("| %s | %s | %s | %s | | | | | | | | | | |"
+                             % (scene, r["a_i"], preset, r["outcome"]))
+                continue
+            versus = ["", "", ""]
+            if reference["outcome"] == "ok":
+                versus = [percent(float(r["l_inf_mm"]), float(reference["l_inf_mm"])),
+                          percent(float(r["h_inf_mm"]), float(reference["h_inf_mm"])),
+                          "%.3f" % (float(r["wall_time_s"]) / float(reference["wall_time_s"]))]
+            lines.append("| %s | %s | %s | %s | %s | %s | %s | %s | %s | %s%% | %s | %s | %s | %s |"
+                         % (scene, r["a_i"], preset, r["l_inf_mm"], versus[0], r["h_inf_mm"],
+                            versus[1], r["l_inf_error_pct"] and r["l_inf_error_pct"] + "%",
+                            r["h_inf_error_pct"] and r["h_inf_error_pct"] + "%",
+                            r["volume_change_pct"], r["steps"], r["nonlinear_iterations"],
+                            r["wall_time_s"], versus[2]))
+    lines += ["", "Target (issue 5): 'fast' within 5% of the reference preset in l_inf and "
+              "h_inf, in a small fraction of its time."]
+    with open(os.path.join(ROOT, "doc", "presets.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0 if all(r["outcome"] in ("ok", "not run") for r in rows.values()) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
