@@ -1,6 +1,8 @@
 // Every scene committed under prm/ is a valid, consistent parameter file. For
 // the column collapses, the column, material and end time are printed, so that
 // a scene that no longer matches the shared experiment data shows as a diff.
+// Each preset of prm/presets/, read after a scene, sets its spacing, time
+// step and tolerance and leaves the scene's column alone.
 
 #include <pfem/parameters.h>
 
@@ -20,7 +22,8 @@ main(int argc, char **argv)
 
   std::vector<std::filesystem::path> files;
   for (const auto &entry : std::filesystem::recursive_directory_iterator(PFEM_SOURCE_DIR "/prm"))
-    if (entry.path().extension() == ".prm")
+    if (entry.path().extension() == ".prm" &&
+        entry.path().parent_path().filename() != "presets")
       files.push_back(entry.path());
   std::sort(files.begin(), files.end());
 
@@ -42,4 +45,15 @@ main(int argc, char **argv)
         }
     }
   deallog << files.size() << " scene files" << std::endl;
+
+  const std::string scene = PFEM_SOURCE_DIR "/prm/column_collapse/kcl_test03.prm";
+  for (const std::string preset : {"fast", "balanced", "reference"})
+    {
+      const Parameters p = read_parameters(
+        {scene, PFEM_SOURCE_DIR "/prm/presets/" + preset + ".prm"}, {});
+      deallog << "kcl_test03 + " << preset << ": l_i = " << p.scene.block_width
+              << " m, h = " << p.remeshing.particle_spacing
+              << " m, dt_max = " << p.time.max_time_step
+              << " s, tolerance = " << p.solver.nonlinear_tolerance << std::endl;
+    }
 }
