@@ -66,8 +66,8 @@ def main():
             r["wall_time_s"], target(r) if r["outcome"] == "ok" else r["outcome"]))
     lines += ["", "Targets (issue 3): within 5% of the measurement for the flow formulation on "
               "test 1 of each material, and for the strain-rate dependent law on tests 1-3. "
-              "'not run': no summary in the run directory (the flow formulation on test 3 has "
-              "no target and was not run). Al2O3's l_inf uses a deposit "
+              "'not run': no summary in the run directory (the flow formulation on tests 2 and 3 has "
+              "no target; it was not rerun this session). Al2O3's l_inf uses a deposit "
               "thickness of 3 mm (two grains); `doc/results.md` gives its sensitivity."]
     with open(os.path.join(ROOT, "doc", "calibration.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
