@@ -69,10 +69,9 @@ def main():
               "'not run': no summary in the run directory (the flow formulation on tests 2 and 3 has "
               "no target; it was not rerun this session). Al2O3's l_inf uses a deposit "
               "thickness of 3 mm (two grains); `doc/results.md` gives its sensitivity."]
-    with open(os.path.join(ROOT, "doc", "calibration.md"), "w") as f:
-        f.write("\n".join(lines) + "\n")
+    validate_columns.write_document(lines, os.path.join(ROOT, "doc", "calibration.md"))
     print("wrote doc/calibration_results.csv and doc/calibration.md")
-    return 0 if all(r["outcome"] in ("ok", "not run") for r in rows) else 1
+    return 0 if validate_columns.all_ran(rows) else 1
 
 
 if __name__ == "__main__":

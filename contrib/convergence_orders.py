@@ -51,11 +51,6 @@ def main():
     overrides = (["Material/Rheology=strain-rate dependent"] if args.overrides is None
                  else args.overrides)
 
-    def run(label, extra):
-        return validate_columns.run_all([args.scene], label, overrides + extra, 1, args.build,
-                                        args.out, False, args.collect_only)[0]
-
-    import concurrent.futures
     # (h [mm], dt_max [s]) of each point; a point in both sequences runs once.
     sequences = {"h": [(h, 1e-4) for h in args.spacings],
                  "dt": [(args.dt_spacing, dt) for dt in args.steps]}
@@ -68,9 +63,10 @@ def main():
                 "Time stepping/Maximum time step=%g" % point[1]]
 
     unique = sorted({p for points in sequences.values() for p in points})
-    with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        futures = {p: pool.submit(run, label(p), settings(p)) for p in unique}
-        results_of = {p: f.result() for p, f in futures.items()}
+    rows = validate_columns.run_many(
+        [(args.scene, label(p), overrides + settings(p), ()) for p in unique],
+        args.jobs, args.build, args.out, collect_only=args.collect_only)
+    results_of = dict(zip(unique, rows))
 
     scene = os.path.splitext(os.path.basename(args.scene))[0]
     lines = ["# Observed convergence orders", "",
@@ -99,10 +95,9 @@ def main():
               "negative or huge value means the sequence is not yet in its asymptotic range "
               "(or the quantity is limited by the particle spacing, as h_inf is by one row "
               "of particles)."]
-    with open(os.path.join(ROOT, "doc", "convergence_orders.md"), "w") as f:
-        f.write("\n".join(lines) + "\n")
+    validate_columns.write_document(lines, os.path.join(ROOT, "doc", "convergence_orders.md"))
     print("\n".join(lines))
-    return 0 if all(r["outcome"] in ("ok", "not run") for r in results_of.values()) else 1
+    return 0 if validate_columns.all_ran(rows) else 1
 
 
 if __name__ == "__main__":

@@ -89,18 +89,12 @@ def main():
     parser.add_argument("--collect-only", action="store_true")
     args = parser.parse_args()
 
-    # One validate_columns call per spacing (each has its own label), in
-    # parallel over the spacings.
-    import concurrent.futures
+    # One run per spacing, each under its own label.
     spacings = sorted(args.spacings, reverse=True)
-    with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        futures = []
-        for s in spacings:
-            scene, overrides = scene_and_overrides(s)
-            futures.append(pool.submit(validate_columns.run_all, [scene], "h_" + tag(s),
-                                       overrides, 1, args.build, args.out, False,
-                                       args.collect_only))
-        rows = [f.result()[0] for f in futures]
+    scenes = [scene_and_overrides(s) for s in spacings]
+    rows = validate_columns.run_many(
+        [(scene, "h_" + tag(s), overrides, ()) for s, (scene, overrides) in zip(spacings, scenes)],
+        args.jobs, args.build, args.out, collect_only=args.collect_only)
 
     runs = []
     for s, row in zip(spacings, rows):
@@ -150,10 +144,9 @@ def main():
 
     if runs:
         plot_profiles(runs, os.path.join(ROOT, "doc", "figures", "mesh_study_profiles.png"))
-    with open(os.path.join(ROOT, "doc", "mesh_study.md"), "w") as f:
-        f.write("\n".join(lines) + "\n")
+    validate_columns.write_document(lines, os.path.join(ROOT, "doc", "mesh_study.md"))
     print("\n".join(lines))
-    return 0 if all(r["outcome"] in ("ok", "not run") for r in rows) else 1
+    return 0 if validate_columns.all_ran(rows) else 1
 
 
 if __name__ == "__main__":

@@ -46,13 +46,11 @@ def main():
     args = parser.parse_args()
     overrides = DEFAULT_SETTINGS if args.overrides is None else args.overrides
 
-    rows = {}
-    for preset in PRESETS:
-        for row in validate_columns.run_all(args.scenes, preset, overrides, args.jobs,
-                                            args.build, args.out, rerun=False,
-                                            collect_only=args.collect_only,
-                                            presets=[preset_file(preset)]):
-            rows[(row["scene"], preset)] = row
+    tasks = [(scene, preset, overrides, [preset_file(preset)])
+             for preset in PRESETS for scene in args.scenes]
+    rows = {(row["scene"], row["label"]): row
+            for row in validate_columns.run_many(tasks, args.jobs, args.build, args.out,
+                                                 collect_only=args.collect_only)}
 
     lines = ["# Presets", "",
              "`prm/presets/{fast,balanced,reference}.prm`, read after the scene "
@@ -85,10 +83,9 @@ def main():
                             r["wall_time_s"], versus[2]))
     lines += ["", "Target (issue 5): 'fast' within 5% of the reference preset in l_inf and "
               "h_inf, in a small fraction of its time."]
-    with open(os.path.join(ROOT, "doc", "presets.md"), "w") as f:
-        f.write("\n".join(lines) + "\n")
+    validate_columns.write_document(lines, os.path.join(ROOT, "doc", "presets.md"))
     print("\n".join(lines))
-    return 0 if all(r["outcome"] in ("ok", "not run") for r in rows.values()) else 1
+    return 0 if validate_columns.all_ran(rows.values()) else 1
 
 
 if __name__ == "__main__":

@@ -115,26 +115,40 @@ def table_row(prm_file, label, overrides, outcome, summary):
     return row
 
 
-def run_all(scenes, label, overrides, jobs, build, out, rerun, collect_only=False,
-            presets=()):
+def run_many(tasks, jobs, build, out, rerun=False, collect_only=False):
+    """Run (prm_file, label, overrides, presets) tasks in parallel, each into
+    <out>/<label>/<scene>/; return their table rows in the order of tasks."""
     binary = os.path.join(build, "step-pfem")
-    rows = [None] * len(scenes)
+    rows = [None] * len(tasks)
     with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
         futures = {}
-        for i, prm_file in enumerate(scenes):
+        for i, (prm_file, label, overrides, presets) in enumerate(tasks):
             name = os.path.splitext(os.path.basename(prm_file))[0]
             directory = os.path.abspath(os.path.join(out, label, name))
             futures[pool.submit(run_scene, binary, prm_file, directory, overrides, rerun,
                                 collect_only, presets)] = i
         for future in concurrent.futures.as_completed(futures):
             i = futures[future]
+            prm_file, label, overrides, _ = tasks[i]
             outcome, summary = future.result()
-            rows[i] = table_row(scenes[i], label, overrides, outcome, summary)
+            rows[i] = table_row(prm_file, label, overrides, outcome, summary)
             print("%-22s %-24s %s" % (rows[i]["scene"], label, " ".join(
                 "%s=%s" % (k, rows[i][k]) for k in ("l_inf_mm", "h_inf_mm", "l_inf_error_pct",
                                                     "h_inf_error_pct", "wall_time_s", "outcome"))),
                   flush=True)
     return rows
+
+
+def run_all(scenes, label, overrides, jobs, build, out, rerun, collect_only=False,
+            presets=()):
+    """run_many() for scenes that share one label, overrides and presets."""
+    return run_many([(s, label, overrides, presets) for s in scenes], jobs, build, out,
+                    rerun, collect_only)
+
+
+def all_ran(rows):
+    """True unless a run failed (runs not made under --collect-only are fine)."""
+    return all(r["outcome"] in ("ok", "not run") for r in rows)
 
 
 def write_csv(rows, path):
@@ -149,6 +163,11 @@ def write_markdown(rows, path, title, command):
     lines = ["# " + title, "", "Written by `%s`." % command, "",
              "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     lines += ["| " + " | ".join(str(r[c]) for c in COLUMNS) + " |" for r in rows]
+    write_document(lines, path)
+
+
+def write_document(lines, path):
+    """The lines as a text file, written to a temporary name and renamed."""
     with open(path + ".tmp", "w") as f:
         f.write("\n".join(lines) + "\n")
     os.replace(path + ".tmp", path)
