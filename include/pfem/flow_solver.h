@@ -117,8 +117,8 @@ namespace PFEM
     /// state).
     void
     cell_rheology_fields(Vector<float> &strain_rate,
-                                   Vector<float> &viscosity,
-                                   Vector<float> &friction) const;
+                         Vector<float> &viscosity,
+                         Vector<float> &friction) const;
 
     const DoFHandler<dim> &
     get_dof_handler() const
