@@ -12,6 +12,7 @@
 #include <deal.II/lac/trilinos_solver.h>
 
 #include <pfem/flow_solver.h>
+#include <pfem/sparse_ldlt.h>
 
 #include <Eigen/Dense>
 #include <Eigen/SparseCholesky>
@@ -848,6 +849,7 @@ namespace PFEM
     using RowMatrix    = Eigen::SparseMatrix<double, Eigen::RowMajor, int>;
 
     Eigen::SimplicialLDLT<ColumnMatrix, Eigen::Lower, Eigen::AMDOrdering<int>> ldlt;
+    SparseLDLT                                                                 supernodal;
     Eigen::SparseLU<ColumnMatrix, Eigen::COLAMDOrdering<int>>                  lu;
     bool pattern_analyzed = false;
     bool factorised       = false; ///< ldlt holds a factor of this mesh
@@ -990,11 +992,19 @@ namespace PFEM
     const Eigen::Map<const Eigen::VectorXd> b(system_rhs.trilinos_vector()[0], n);
     Eigen::Map<Eigen::VectorXd>             x(solution.trilinos_vector()[0], n);
 
-    if (parameters.direct_solver_package == "Eigen_LDLT")
+    if (parameters.symmetric_package())
       {
         // Symmetric: the compressed rows are also the compressed columns.
         const Eigen::Map<const typename EigenSolvers::ColumnMatrix> columns(
           n, n, nnz, row_start, column, value);
+        const bool supernodal = parameters.direct_solver_package == "Supernodal_LDLT";
+        const auto apply_inverse = [&](const Eigen::VectorXd &r) -> Eigen::VectorXd {
+          if (!supernodal)
+            return e.ldlt.solve(r);
+          Eigen::VectorXd y(r.size());
+          e.supernodal.solve(r.data(), y.data());
+          return y;
+        };
 
         // A later Picard iteration on the same mesh: the factor of an
         // earlier matrix (same scaling) preconditions BiCGSTAB, started from
@@ -1004,26 +1014,42 @@ namespace PFEM
             Eigen::VectorXd y(n);
             for (int i = 0; i < n; ++i)
               y[i] = x[i] / (*dof_scaling.trilinos_vector()(0))[i];
-            const unsigned int iterations = preconditioned_bicgstab(
-              columns,
-              Eigen::VectorXd(b),
-              y,
-              [&](const Eigen::VectorXd &r) -> Eigen::VectorXd { return e.ldlt.solve(r); },
-              parameters.linear_tolerance,
-              /*max_iterations=*/20);
+            const unsigned int iterations =
+              preconditioned_bicgstab(columns,
+                                      Eigen::VectorXd(b),
+                                      y,
+                                      apply_inverse,
+                                      parameters.linear_tolerance,
+                                      /*max_iterations=*/20);
             if (iterations > 0)
               {
                 x = y;
                 return iterations;
               }
           }
-        if (!e.pattern_analyzed)
-          e.ldlt.analyzePattern(columns);
-        e.ldlt.factorize(columns);
-        if (e.ldlt.info() != Eigen::Success)
-          throw NumericalFailure("Eigen LDLT factorisation failed (matrix not "
-                                 "quasi-definite?)");
-        x            = e.ldlt.solve(b);
+        if (supernodal)
+          {
+            if (!e.pattern_analyzed)
+              e.supernodal.analyze(n, row_start, column);
+            try
+              {
+                e.supernodal.factorize(value);
+              }
+            catch (const std::runtime_error &failure)
+              {
+                throw NumericalFailure(std::string("Supernodal LDLT: ") + failure.what());
+              }
+          }
+        else
+          {
+            if (!e.pattern_analyzed)
+              e.ldlt.analyzePattern(columns);
+            e.ldlt.factorize(columns);
+            if (e.ldlt.info() != Eigen::Success)
+              throw NumericalFailure("Eigen LDLT factorisation failed (matrix not "
+                                     "quasi-definite?)");
+          }
+        x            = apply_inverse(b);
         e.factorised = true;
       }
     else
@@ -1051,13 +1077,13 @@ namespace PFEM
     // Reusing an LDLT factor needs the scaling it was computed with.
     const bool reuse_factor = parameters.reuse_factorisation &&
                               parameters.linear_solver == LinearSolverKind::direct &&
-                              parameters.direct_solver_package == "Eigen_LDLT" &&
+                              parameters.symmetric_package() &&
                               eigen && eigen->factorised;
     equilibrate_system(/*recompute_scaling=*/!reuse_factor);
 
     unsigned int iterations = 0;
     if (parameters.linear_solver == LinearSolverKind::direct &&
-        parameters.direct_solver_package.rfind("Eigen_", 0) == 0)
+        parameters.direct_solver_package.rfind("Amesos_", 0) != 0)
       iterations = solve_with_eigen(reuse_factor);
     else if (parameters.linear_solver == LinearSolverKind::direct)
       {

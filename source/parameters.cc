@@ -341,7 +341,8 @@ namespace PFEM
                         "Include rho (v - v_n)/dt in the PSPG residual. true: "
                         "consistent (free fall is exact), non-symmetric "
                         "matrix. false: symmetric quasi-definite matrix "
-                        "(allows Eigen_LDLT), still exact for hydrostatics.");
+                        "(allows the LDLT packages), still exact for "
+                        "hydrostatics.");
       prm.declare_entry("Lag stabilisation",
                         "true",
                         Patterns::Bool(),
@@ -383,18 +384,21 @@ namespace PFEM
                         "direct: sparse LU (Trilinos Amesos); iterative: "
                         "GMRES with an ILU preconditioner.");
       prm.declare_entry("Direct solver package",
-                        "Eigen_LDLT",
+                        "Supernodal_LDLT",
                         Patterns::Selection(
-                          "Amesos_Klu|Amesos_Mumps|Eigen_SparseLU|Eigen_LDLT"),
-                        "Sparse direct solver: Trilinos Amesos (KLU, MUMPS) "
-                        "or Eigen (supernodal LU; LDLT for symmetric "
-                        "quasi-definite systems, i.e. P1-P1 with PSPG inertia "
+                          "Amesos_Klu|Amesos_Mumps|Eigen_SparseLU|Eigen_LDLT|"
+                          "Supernodal_LDLT"),
+                        "Sparse direct solver: Trilinos Amesos (KLU, MUMPS), "
+                        "Eigen (supernodal LU; simplicial LDLT), or this "
+                        "code's supernodal LDLT (multifrontal, dense blocks "
+                        "by Eigen). The LDLT packages need a symmetric "
+                        "quasi-definite system: P1-P1 with PSPG inertia "
                         "residual = false, or Taylor-Hood with finite bulk "
-                        "modulus).");
+                        "modulus.");
       prm.declare_entry("Reuse factorisation",
                         "false",
                         Patterns::Bool(),
-                        "Eigen_LDLT only: the second and later nonlinear "
+                        "LDLT packages only: the second and later nonlinear "
                         "iterations of a step solve with BiCGSTAB (to Linear "
                         "tolerance, at most 20 iterations) preconditioned by "
                         "the LDLT factor of an earlier iteration, and "
@@ -645,10 +649,10 @@ namespace PFEM
     require(solver.linear_tolerance > 0, "Flow solver/Linear tolerance", solver.linear_tolerance, "must be > 0");
     require(solver.pspg_viscous_constant > 0, "Flow solver/PSPG viscous constant", solver.pspg_viscous_constant, "must be > 0");
 
-    if (solver.direct_solver_package == "Eigen_LDLT" &&
+    if (solver.linear_solver == LinearSolverKind::direct && solver.symmetric_package() &&
         solver.discretisation == Discretisation::p1p1_pspg && solver.pspg_inertia_residual)
-      throw InputError("Flow solver/Direct solver package = Eigen_LDLT needs a symmetric "
-                       "system: set Flow solver/PSPG inertia residual = false");
+      throw InputError("Flow solver/Direct solver package = " + solver.direct_solver_package +
+                       " needs a symmetric system: set Flow solver/PSPG inertia residual = false");
     require(scene.block_width >= h, "Scene/Block width", scene.block_width, "must be at least one particle spacing");
     require(scene.block_height >= h, "Scene/Block height", scene.block_height, "must be at least one particle spacing");
     require(scene.tank_width >= scene.block_width,

@@ -132,6 +132,14 @@ namespace PFEM
 
     struct FlowSolver
     {
+      /// The LDL^T packages, which need a symmetric system.
+      bool
+      symmetric_package() const
+      {
+        return direct_solver_package == "Supernodal_LDLT" ||
+               direct_solver_package == "Eigen_LDLT";
+      }
+
       Discretisation   discretisation;
       double           pspg_viscous_constant;
       double           pspg_inertia_constant;
@@ -143,7 +151,7 @@ namespace PFEM
       unsigned int     anderson_depth;        ///< iterates kept by Anderson
       LinearSolverKind linear_solver;
       std::string      direct_solver_package;
-      bool             reuse_factorisation; ///< Eigen_LDLT: see parameters.cc
+      bool             reuse_factorisation; ///< LDL^T packages: see parameters.cc
       double           linear_tolerance;
       unsigned int     max_linear_iterations;
       unsigned int     ilu_fill;

@@ -1,0 +1,444 @@
+#include <pfem/sparse_ldlt.h>
+
+#include <Eigen/Dense>
+#include <Eigen/OrderingMethods>
+#include <Eigen/SparseCore>
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <stdexcept>
+
+namespace PFEM
+{
+  namespace
+  {
+    using MatrixMap = Eigen::Map<Eigen::MatrixXd, 0, Eigen::OuterStride<>>;
+    using VectorMap = Eigen::Map<Eigen::VectorXd>;
+
+    /// AMD order of the symmetric pattern: permuted k is original order[k].
+    std::vector<int>
+    amd_order(const int n, const int *row_start, const int *column)
+    {
+      std::vector<double> ones(row_start[n], 1.);
+      const Eigen::Map<const Eigen::SparseMatrix<double, Eigen::RowMajor, int>> pattern(
+        n, n, row_start[n], row_start, column, ones.data());
+      // Symmetric, so the compressed rows are also compressed columns.
+      const Eigen::SparseMatrix<double, Eigen::ColMajor, int> columns = pattern.transpose();
+      Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> inverse;
+      Eigen::AMDOrdering<int>()(columns, inverse);
+      return std::vector<int>(inverse.indices().data(), inverse.indices().data() + n);
+    }
+
+    /// Elimination tree of the matrix permuted by `order` (parent or -1).
+    std::vector<int>
+    elimination_tree(const int n, const int *row_start, const int *column,
+                     const std::vector<int> &order, const std::vector<int> &inverse)
+    {
+      std::vector<int> parent(n, -1), ancestor(n, -1);
+      for (int k = 0; k < n; ++k)
+        for (int e = row_start[order[k]]; e < row_start[order[k] + 1]; ++e)
+          for (int i = inverse[column[e]]; i != -1 && i < k;)
+            {
+              const int next = ancestor[i];
+              ancestor[i]    = k;
+              if (next == -1)
+                parent[i] = k;
+              i = next;
+            }
+      return parent;
+    }
+
+    /// A postorder of the forest: postorder[k] is the k-th node visited.
+    std::vector<int>
+    postorder(const std::vector<int> &parent)
+    {
+      const int        n = parent.size();
+      std::vector<int> first_child(n, -1), next_sibling(n, -1);
+      for (int j = n - 1; j >= 0; --j)
+        if (parent[j] != -1)
+          {
+            next_sibling[j]        = first_child[parent[j]];
+            first_child[parent[j]] = j;
+          }
+      std::vector<int> order, stack;
+      order.reserve(n);
+      for (int root = 0; root < n; ++root)
+        if (parent[root] == -1)
+          {
+            stack.push_back(root);
+            while (!stack.empty())
+              {
+                const int j = stack.back();
+                if (first_child[j] != -1)
+                  {
+                    stack.push_back(first_child[j]);
+                    first_child[j] = -1; // visit each child list once
+                  }
+                else
+                  {
+                    stack.pop_back();
+                    order.push_back(j);
+                    if (!stack.empty() && next_sibling[j] != -1)
+                      stack.push_back(next_sibling[j]);
+                  }
+              }
+          }
+      return order;
+    }
+  } // namespace
+
+
+
+  void
+  SparseLDLT::analyze(const int n_rows, const int *row_start_in, const int *column)
+  {
+    n = n_rows;
+
+    // Groups of consecutive rows with the same pattern (the unknowns of a
+    // node). The symbolic analysis works on the graph of the groups: their
+    // unknowns stay indistinguishable during the elimination.
+    std::vector<int> group_start(1, 0);
+    for (int i = 1; i < n; ++i)
+      if (!std::equal(column + row_start_in[i - 1],
+                      column + row_start_in[i],
+                      column + row_start_in[i],
+                      column + row_start_in[i + 1]))
+        group_start.push_back(i);
+    const int n_groups = group_start.size();
+    group_start.push_back(n);
+    std::vector<int> group_of(n);
+    for (int g = 0; g < n_groups; ++g)
+      std::fill(group_of.begin() + group_start[g], group_of.begin() + group_start[g + 1], g);
+    const auto width = [&](const int g) { return group_start[g + 1] - group_start[g]; };
+
+    std::vector<int> graph_start(1, 0), graph;
+    for (int g = 0; g < n_groups; ++g)
+      {
+        const int r = group_start[g];
+        for (int e = row_start_in[r]; e < row_start_in[r + 1]; ++e)
+          if (graph.size() == std::size_t(graph_start.back()) ||
+              graph.back() != group_of[column[e]])
+            graph.push_back(group_of[column[e]]);
+        graph_start.push_back(graph.size());
+      }
+
+    // Order: AMD, then a postorder of its elimination tree, which keeps the
+    // fill and makes every supernode a range of consecutive columns.
+    const std::vector<int> amd = amd_order(n_groups, graph_start.data(), graph.data());
+    std::vector<int>       amd_inverse(n_groups);
+    for (int k = 0; k < n_groups; ++k)
+      amd_inverse[amd[k]] = k;
+    const std::vector<int> post = postorder(
+      elimination_tree(n_groups, graph_start.data(), graph.data(), amd, amd_inverse));
+    std::vector<int> order(n_groups), inverse(n_groups);
+    for (int k = 0; k < n_groups; ++k)
+      {
+        order[k]          = amd[post[k]];
+        inverse[order[k]] = k;
+      }
+    const std::vector<int> parent =
+      elimination_tree(n_groups, graph_start.data(), graph.data(), order, inverse);
+    const auto neighbours = [&](const int k) {
+      return std::make_pair(graph.data() + graph_start[order[k]],
+                            graph.data() + graph_start[order[k] + 1]);
+    };
+    const auto ordered_width = [&](const int k) { return width(order[k]); };
+
+    // The unknowns in the new order, and the first one of each group.
+    std::vector<int> group_first(n_groups + 1, 0);
+    for (int k = 0; k < n_groups; ++k)
+      group_first[k + 1] = group_first[k] + ordered_width(k);
+    permutation.resize(n);
+    std::vector<int> unknown_inverse(n);
+    for (int k = 0; k < n_groups; ++k)
+      for (int t = 0; t < ordered_width(k); ++t)
+        {
+          permutation[group_first[k] + t]                        = group_start[order[k]] + t;
+          unknown_inverse[group_start[order[k]] + t] = group_first[k] + t;
+        }
+
+    // Column counts of L, in unknowns: row k of L is the set of groups met
+    // when walking up the tree from each i < k with a(k,i) != 0, until k.
+    std::vector<int> count(n_groups), mark(n_groups, -1), children(n_groups, 0);
+    for (int k = 0; k < n_groups; ++k)
+      {
+        count[k] += ordered_width(k);
+        mark[k] = k;
+        for (auto [e, end] = neighbours(k); e != end; ++e)
+          for (int j = inverse[*e]; j < k && mark[j] != k; j = parent[j])
+            {
+              mark[j] = k;
+              count[j] += ordered_width(k);
+            }
+        if (parent[k] != -1)
+          ++children[parent[k]];
+      }
+
+    // Supernodes: group j joins the supernode that ends with its child j-1
+    // if that adds few explicit zeros (the stored height of its columns
+    // grows from count[j-1] to width(j-1) + count[j]); fundamental
+    // supernodes (no zeros) are the case relaxed_zeros = 0.
+    std::vector<int> first_group(1, 0);
+    std::size_t      columns = ordered_width(0), entries = 0, zeros = 0;
+    entries = std::size_t(columns) * count[0];
+    for (int j = 1; j < n_groups; ++j)
+      {
+        const std::size_t growth = ordered_width(j - 1) + count[j] - count[j - 1];
+        const std::size_t new_zeros   = zeros + columns * growth;
+        const std::size_t new_entries = entries + columns * growth +
+                                        std::size_t(ordered_width(j)) * count[j];
+        const std::size_t new_columns = columns + ordered_width(j);
+        const bool        merge =
+          parent[j - 1] == j &&
+          (new_zeros == 0 ||
+           (new_columns <= max_relaxed_columns &&
+            double(new_zeros) <= relaxed_zeros * double(new_entries)));
+        if (merge)
+          {
+            columns = new_columns;
+            entries = new_entries;
+            zeros   = new_zeros;
+          }
+        else
+          {
+            first_group.push_back(j);
+            columns = ordered_width(j);
+            entries = std::size_t(columns) * count[j];
+            zeros   = 0;
+          }
+      }
+    const int n_supernodes = first_group.size();
+    first_group.push_back(n_groups);
+    std::vector<int> supernode_of(n_groups);
+    for (int s = 0; s < n_supernodes; ++s)
+      std::fill(supernode_of.begin() + first_group[s],
+                supernode_of.begin() + first_group[s + 1],
+                s);
+
+    // Row groups of each supernode below its pivots: its own entries and
+    // its children's rows that lie below its last group.
+    std::vector<int>              below_start(1, 0), below;
+    std::vector<std::vector<int>> child_lists(n_supernodes);
+    n_children.assign(n_supernodes, 0);
+    std::fill(mark.begin(), mark.end(), -1);
+    for (int s = 0; s < n_supernodes; ++s)
+      {
+        const int   last  = first_group[s + 1] - 1;
+        std::size_t begin = below.size();
+        const auto  add   = [&](const int i) {
+          if (i > last && mark[i] != s)
+            {
+              mark[i] = s;
+              below.push_back(i);
+            }
+        };
+        for (int j = first_group[s]; j <= last; ++j)
+          for (auto [e, end] = neighbours(j); e != end; ++e)
+            add(inverse[*e]);
+        for (const int c : child_lists[s])
+          for (int e = below_start[c]; e < below_start[c + 1]; ++e)
+            add(below[e]);
+        std::sort(below.begin() + begin, below.end());
+        below_start.push_back(below.size());
+        if (below.size() > begin)
+          {
+            child_lists[supernode_of[below[begin]]].push_back(s);
+            ++n_children[supernode_of[below[begin]]];
+          }
+      }
+
+    // The same in unknowns: columns, rows and storage of each supernode.
+    first_column.resize(n_supernodes + 1);
+    row_start.assign(1, 0);
+    rows.clear();
+    factor_start.assign(1, 0);
+    std::size_t largest_front = 0;
+    for (int s = 0; s <= n_supernodes; ++s)
+      first_column[s] = group_first[first_group[s]];
+    for (int s = 0; s < n_supernodes; ++s)
+      {
+        for (int j = first_column[s]; j < first_column[s + 1]; ++j)
+          rows.push_back(j);
+        for (int e = below_start[s]; e < below_start[s + 1]; ++e)
+          for (int j = group_first[below[e]]; j < group_first[below[e] + 1]; ++j)
+            rows.push_back(j);
+        row_start.push_back(rows.size());
+        const std::size_t m = row_start[s + 1] - row_start[s];
+        factor_start.push_back(factor_start.back() +
+                               m * (first_column[s + 1] - first_column[s]));
+        largest_front = std::max(largest_front, m);
+      }
+
+    // The lower triangle of the permuted matrix, by columns.
+    lower_start.assign(n + 1, 0);
+    lower_row.clear();
+    lower_source.clear();
+    for (int k = 0; k < n; ++k)
+      {
+        for (int e = row_start_in[permutation[k]]; e < row_start_in[permutation[k] + 1]; ++e)
+          if (unknown_inverse[column[e]] >= k)
+            {
+              lower_row.push_back(unknown_inverse[column[e]]);
+              lower_source.push_back(e);
+            }
+        lower_start[k + 1] = lower_row.size();
+      }
+
+    factor.resize(factor_start.back());
+    front.resize(largest_front * largest_front);
+    block.resize(largest_front * largest_front);
+    position_in_front.assign(n, 0);
+  }
+
+
+
+  void
+  SparseLDLT::factorize(const double *value)
+  {
+    const int n_supernodes = first_column.size() - 1;
+    // Update matrices of the supernodes whose parent is not yet
+    // factorised; the children of the next supernode are on top.
+    update_sizes.clear();
+    std::size_t value_top = 0, row_top = 0;
+
+    for (int s = 0; s < n_supernodes; ++s)
+      {
+        const int  first = first_column[s];
+        const int  ns    = first_column[s + 1] - first;
+        const int  m     = row_start[s + 1] - row_start[s];
+        const int  nu    = m - ns;
+        const int *row   = rows.data() + row_start[s];
+        for (int t = 0; t < m; ++t)
+          position_in_front[row[t]] = t;
+
+        // The front: this supernode's columns of A plus its children's updates.
+        MatrixMap F(front.data(), m, m, Eigen::OuterStride<>(m));
+        for (int c = 0; c < ns; ++c)
+          F.col(c).tail(m - c).setZero();
+        F.bottomRightCorner(nu, nu).triangularView<Eigen::Lower>().setZero();
+        for (int c = 0; c < ns; ++c)
+          for (int e = lower_start[first + c]; e < lower_start[first + c + 1]; ++e)
+            F(position_in_front[lower_row[e]], c) += value[lower_source[e]];
+        for (int child = 0; child < n_children[s]; ++child)
+          {
+            const std::size_t size = update_sizes.back();
+            update_sizes.pop_back();
+            value_top -= size * size;
+            row_top -= size;
+            const int    *child_row = update_rows.data() + row_top;
+            const double *U         = update_values.data() + value_top;
+            for (std::size_t a = 0; a < size; ++a)
+              {
+                const int pa = position_in_front[child_row[a]];
+                for (std::size_t b = a; b < size; ++b)
+                  F(position_in_front[child_row[b]], pa) += U[a * size + b];
+              }
+          }
+
+        // Dense LDL^T of the pivot block, then L21 and the update F22 - L21 D L21^T.
+        for (int k = 0; k < ns; ++k)
+          {
+            const double d = F(k, k);
+            if (!(std::isfinite(d) && d != 0.))
+              throw std::runtime_error("zero or non-finite pivot in the LDL^T factorisation");
+            for (int j = k + 1; j < ns; ++j)
+              {
+                const double l = F(j, k) / d;
+                F.col(j).segment(j, ns - j) -= l * F.col(k).segment(j, ns - j);
+              }
+            F.col(k).segment(k + 1, ns - k - 1) /= d;
+          }
+        if (nu > 0)
+          {
+            auto L11 = F.topLeftCorner(ns, ns);
+            auto F21 = F.bottomLeftCorner(nu, ns);
+            L11.triangularView<Eigen::UnitLower>().transpose().solveInPlace<Eigen::OnTheRight>(F21);
+            MatrixMap W(block.data(), nu, ns, Eigen::OuterStride<>(nu));
+            W = F21;
+            F21 = F21 * L11.diagonal().cwiseInverse().asDiagonal();
+            F.bottomRightCorner(nu, nu).triangularView<Eigen::Lower>() -= W * F21.transpose();
+
+            // Push the update matrix (lower triangle, by columns).
+            if (update_values.size() < value_top + std::size_t(nu) * nu)
+              update_values.resize(2 * (value_top + std::size_t(nu) * nu));
+            if (update_rows.size() < row_top + nu)
+              update_rows.resize(2 * (row_top + nu));
+            std::copy(row + ns, row + m, update_rows.begin() + row_top);
+            double *U = update_values.data() + value_top;
+            for (int a = 0; a < nu; ++a)
+              for (int b = a; b < nu; ++b)
+                U[a * nu + b] = F(ns + b, ns + a);
+            update_sizes.push_back(nu);
+            value_top += std::size_t(nu) * nu;
+            row_top += nu;
+          }
+
+        MatrixMap(factor.data() + factor_start[s], m, ns, Eigen::OuterStride<>(m)) =
+          F.leftCols(ns);
+      }
+  }
+
+
+
+  void
+  SparseLDLT::solve(const double *b, double *x) const
+  {
+    const int       n_supernodes = first_column.size() - 1;
+    Eigen::VectorXd y(n), gathered;
+    for (int k = 0; k < n; ++k)
+      y[k] = b[permutation[k]];
+
+    // L y = b, supernode by supernode.
+    for (int s = 0; s < n_supernodes; ++s)
+      {
+        const int  first = first_column[s], ns = first_column[s + 1] - first;
+        const int  m   = row_start[s + 1] - row_start[s];
+        const int *row = rows.data() + row_start[s];
+        const Eigen::Map<const Eigen::MatrixXd> L(factor.data() + factor_start[s], m, ns);
+        auto ys = y.segment(first, ns);
+        L.topRows(ns).triangularView<Eigen::UnitLower>().solveInPlace(ys);
+        gathered.noalias() = L.bottomRows(m - ns) * ys;
+        for (int t = ns; t < m; ++t)
+          y[row[t]] -= gathered[t - ns];
+      }
+    // D z = y.
+    for (int s = 0; s < n_supernodes; ++s)
+      {
+        const int m = row_start[s + 1] - row_start[s];
+        for (int c = 0; c < first_column[s + 1] - first_column[s]; ++c)
+          y[first_column[s] + c] /= factor[factor_start[s] + std::size_t(c) * m + c];
+      }
+    // L^T x = z, backwards.
+    for (int s = n_supernodes - 1; s >= 0; --s)
+      {
+        const int  first = first_column[s], ns = first_column[s + 1] - first;
+        const int  m   = row_start[s + 1] - row_start[s];
+        const int *row = rows.data() + row_start[s];
+        const Eigen::Map<const Eigen::MatrixXd> L(factor.data() + factor_start[s], m, ns);
+        gathered.resize(m - ns);
+        for (int t = ns; t < m; ++t)
+          gathered[t - ns] = y[row[t]];
+        auto ys = y.segment(first, ns);
+        ys.noalias() -= L.bottomRows(m - ns).transpose() * gathered;
+        L.topRows(ns).triangularView<Eigen::UnitLower>().transpose().solveInPlace(ys);
+      }
+    for (int k = 0; k < n; ++k)
+      x[permutation[k]] = y[k];
+  }
+
+
+
+  std::size_t
+  SparseLDLT::factor_entries() const
+  {
+    std::size_t entries = 0;
+    for (std::size_t s = 0; s + 1 < first_column.size(); ++s)
+      {
+        const std::size_t ns = first_column[s + 1] - first_column[s];
+        const std::size_t m  = row_start[s + 1] - row_start[s];
+        entries += ns * (ns + 1) / 2 + (m - ns) * ns;
+      }
+    return entries;
+  }
+} // namespace PFEM

@@ -1,0 +1,216 @@
+// The supernodal LDL^T solver on symmetric quasi-definite matrices with the
+// structure of the P1-P1 system, [A B^T; B -C] with three unknowns (two
+// velocities, one pressure) per node of a triangulated grid, against a
+// known solution: b = K x_exact, and the solve must return x_exact to
+// round-off. Variants: Dirichlet nodes (velocity rows reduced to the
+// diagonal, so the unknowns of a node no longer share one pattern), two
+// disconnected bodies, a new factorisation on the same pattern, fundamental
+// supernodes only, and a zero pivot, which must be reported.
+
+#include <pfem/sparse_ldlt.h>
+
+#include <cmath>
+#include <map>
+#include <stdexcept>
+#include <vector>
+
+#include "tests.h"
+
+using namespace PFEM;
+
+namespace
+{
+  /// A symmetric matrix as a map (row, column) -> value.
+  using Entries = std::map<std::pair<int, int>, double>;
+
+  /// A deterministic value in [0.5, 1.5) (no library random generator, so
+  /// the test is the same everywhere).
+  double
+  pseudo_random(unsigned int &state)
+  {
+    state = 1664525u * state + 1013904223u;
+    return 0.5 + (state >> 8) / double(1u << 24);
+  }
+
+  void
+  add_symmetric(Entries &K, const int i, const int j, const double value)
+  {
+    K[{i, j}] += value;
+    if (i != j)
+      K[{j, i}] += value;
+  }
+
+  /// P1-P1-like system on an nx x ny grid of nodes, split into two bodies
+  /// (no coupling across column `gap`) if gap > 0; the nodes of the bottom
+  /// row are Dirichlet nodes if `dirichlet`.
+  Entries
+  saddle_point_matrix(const int nx, const int ny, const int gap, const bool dirichlet)
+  {
+    unsigned int state = 12345;
+    Entries      K;
+    const auto   node = [&](const int x, const int y) { return x + nx * y; };
+    std::vector<std::pair<int, int>> edges;
+    for (int y = 0; y < ny; ++y)
+      for (int x = 0; x < nx; ++x)
+        {
+          if (x + 1 < nx && x + 1 != gap)
+            edges.push_back({node(x, y), node(x + 1, y)});
+          if (y + 1 < ny)
+            edges.push_back({node(x, y), node(x, y + 1)});
+          if (x + 1 < nx && y + 1 < ny && x + 1 != gap)
+            edges.push_back({node(x, y), node(x + 1, y + 1)});
+        }
+    for (int i = 0; i < nx * ny; ++i)
+      {
+        add_symmetric(K, 3 * i, 3 * i, 1. + pseudo_random(state));     // mass/dt
+        add_symmetric(K, 3 * i + 1, 3 * i + 1, 1. + pseudo_random(state));
+        add_symmetric(K, 3 * i + 2, 3 * i + 2, -0.1 * pseudo_random(state));
+      }
+    for (const auto &[i, j] : edges)
+      {
+        // Velocity block: a weighted graph Laplacian (positive definite
+        // with the diagonal above); pressure block: minus one; coupling B.
+        for (int c = 0; c < 2; ++c)
+          {
+            const double w = pseudo_random(state);
+            add_symmetric(K, 3 * i + c, 3 * i + c, w);
+            add_symmetric(K, 3 * j + c, 3 * j + c, w);
+            add_symmetric(K, 3 * i + c, 3 * j + c, -w);
+          }
+        const double w = 0.1 * pseudo_random(state);
+        add_symmetric(K, 3 * i + 2, 3 * i + 2, -w);
+        add_symmetric(K, 3 * j + 2, 3 * j + 2, -w);
+        add_symmetric(K, 3 * i + 2, 3 * j + 2, w);
+        for (int c = 0; c < 2; ++c)
+          {
+            add_symmetric(K, 3 * i + 2, 3 * j + c, pseudo_random(state) - 1.);
+            add_symmetric(K, 3 * j + 2, 3 * i + c, pseudo_random(state) - 1.);
+          }
+      }
+    if (dirichlet)
+      for (int x = 0; x < nx; ++x)
+        for (int c = 0; c < 2; ++c)
+          {
+            const int row = 3 * node(x, 0) + c;
+            for (auto it = K.begin(); it != K.end();)
+              if ((it->first.first == row || it->first.second == row) &&
+                  it->first.first != it->first.second)
+                it = K.erase(it);
+              else
+                ++it;
+          }
+    return K;
+  }
+
+  struct CompressedRows
+  {
+    int                 n = 0;
+    std::vector<int>    row_start{0}, column;
+    std::vector<double> value;
+  };
+
+  CompressedRows
+  compress(const Entries &K)
+  {
+    CompressedRows A;
+    for (const auto &[position, value] : K)
+      {
+        while (A.n <= position.first)
+          {
+            A.row_start.push_back(A.row_start.back());
+            ++A.n;
+          }
+        A.column.push_back(position.second);
+        A.value.push_back(value);
+        ++A.row_start.back();
+      }
+    return A;
+  }
+
+  std::vector<double>
+  multiply(const CompressedRows &A, const std::vector<double> &x)
+  {
+    std::vector<double> y(A.n, 0.);
+    for (int r = 0; r < A.n; ++r)
+      for (int e = A.row_start[r]; e < A.row_start[r + 1]; ++e)
+        y[r] += A.value[e] * x[A.column[e]];
+    return y;
+  }
+
+  /// Relative error of the solution of A x = A x_exact.
+  double
+  solution_error(SparseLDLT &solver, const CompressedRows &A)
+  {
+    std::vector<double> x_exact(A.n);
+    for (int i = 0; i < A.n; ++i)
+      x_exact[i] = std::sin(0.37 * i) + 0.1;
+    const std::vector<double> b = multiply(A, x_exact);
+    std::vector<double>       x(A.n);
+    solver.factorize(A.value.data());
+    solver.solve(b.data(), x.data());
+    double error = 0., norm = 0.;
+    for (int i = 0; i < A.n; ++i)
+      {
+        error += (x[i] - x_exact[i]) * (x[i] - x_exact[i]);
+        norm += x_exact[i] * x_exact[i];
+      }
+    return std::sqrt(error / norm);
+  }
+
+  void
+  check_case(const std::string &name, const Entries &K, SparseLDLT solver = SparseLDLT())
+  {
+    CompressedRows A = compress(K);
+    solver.analyze(A.n, A.row_start.data(), A.column.data());
+    dealii::deallog << name << ": " << A.n << " unknowns, relative error below 1e-10: "
+                    << PFEMTests::check(solution_error(solver, A) < 1e-10) << std::endl;
+
+    // The same pattern, new values: the analysis is reused.
+    for (double &v : A.value)
+      v *= 2.;
+    dealii::deallog << name << ": refactorised, relative error below 1e-10: "
+                    << PFEMTests::check(solution_error(solver, A) < 1e-10) << std::endl;
+
+    // L has at least the entries of the lower triangle of A, and fewer than
+    // a dense factor.
+    const std::size_t lower = (A.column.size() + A.n) / 2;
+    dealii::deallog << name << ": fill between nnz(tril(A)) and dense: "
+                    << PFEMTests::check(solver.factor_entries() >= lower &&
+                                        solver.factor_entries() <
+                                          std::size_t(A.n) * (A.n + 1) / 2)
+                    << std::endl;
+  }
+} // namespace
+
+
+
+int
+main()
+{
+  PFEMTests::LogToOutput log;
+
+  check_case("grid 20x20", saddle_point_matrix(20, 20, 0, false));
+  check_case("grid 20x20 with Dirichlet nodes", saddle_point_matrix(20, 20, 0, true));
+  check_case("two bodies", saddle_point_matrix(16, 10, 7, true));
+  SparseLDLT fundamental;
+  fundamental.max_relaxed_columns = 0;
+  check_case("fundamental supernodes", saddle_point_matrix(20, 20, 0, true), fundamental);
+
+  // A zero pivot (the 2 x 2 matrix [0 1; 1 0] has no LDL^T factorisation).
+  Entries K;
+  K[{0, 1}] = K[{1, 0}] = 1.;
+  K[{0, 0}] = K[{1, 1}] = 0.;
+  const CompressedRows A = compress(K);
+  SparseLDLT           solver;
+  solver.analyze(A.n, A.row_start.data(), A.column.data());
+  bool reported = false;
+  try
+    {
+      solver.factorize(A.value.data());
+    }
+  catch (const std::runtime_error &)
+    {
+      reported = true;
+    }
+  dealii::deallog << "zero pivot reported: " << PFEMTests::check(reported) << std::endl;
+}
