@@ -42,9 +42,12 @@ def machine():
     return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
 
 
-# Solver configurations: the default, and the consistent PSPG with KLU.
+# Solver configurations: the default, the simplicial LDLT it replaced, and
+# the consistent PSPG with KLU.
 VARIANTS = {
-    "default (symmetric PSPG, Eigen LDLT)": "",
+    "default (symmetric PSPG, supernodal LDLT)": "",
+    "symmetric PSPG, Eigen LDLT": "subsection Flow solver\n"
+                                  "  set Direct solver package = Eigen_LDLT\nend\n",
     "consistent PSPG, Amesos KLU": "subsection Flow solver\n  set PSPG inertia residual = true\n"
                                    "  set Direct solver package = Amesos_Klu\nend\n",
 }
@@ -60,24 +63,34 @@ def run_case(binary, n_across, end_time, workdir, variant=""):
     return h, summary, timing, rss_kb
 
 
+REPEAT = 3  # runs per case; the fastest is reported (set by --repeat)
+
+
 def run_scene(binary, scene, outdir, extra=""):
-    """Run scene (plus the entries in extra) with timing; summary, timing, RSS."""
+    """Run scene (plus the entries in extra) with timing, REPEAT times;
+    summary and timing of the fastest run, the largest peak RSS."""
     prm = outdir + ".prm"
     with open(prm, "w") as f:
         f.write(f"include {scene}\n"
                 f"subsection Output\n  set Directory = {outdir}\n"
                 f"  set VTU interval = 10\n  set Print interval = 0\n"
-                f"  set Timing = true\nend\n" + extra)
+                f"  set Timing = true\n  set Overwrite = true\nend\n" + extra)
     env = dict(os.environ, DEAL_II_NUM_THREADS="1", OMP_NUM_THREADS="1")
     cmd = ["/usr/bin/time", "-v", binary, prm]
-    result = subprocess.run(cmd, env=env, capture_output=True, text=True)
-    if result.returncode != 0:
-        sys.exit(f"benchmark run failed:\n{result.stdout}\n{result.stderr}")
-    rss_kb = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)",
-                           result.stderr).group(1))
-    summary = read_name_value(os.path.join(outdir, "summary.csv"))
-    timing = read_name_value(os.path.join(outdir, "timing.csv"))
-    return summary, timing, rss_kb
+    best = None
+    for _ in range(REPEAT):
+        result = subprocess.run(cmd, env=env, capture_output=True, text=True)
+        if result.returncode != 0:
+            sys.exit(f"benchmark run failed:\n{result.stdout}\n{result.stderr}")
+        rss_kb = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)",
+                               result.stderr).group(1))
+        summary = read_name_value(os.path.join(outdir, "summary.csv"))
+        timing = read_name_value(os.path.join(outdir, "timing.csv"))
+        if best is None or float(timing["total"]) < float(best[1]["total"]):
+            best = (summary, timing, max(rss_kb, best[2] if best else 0))
+        else:
+            best = (best[0], best[1], max(rss_kb, best[2]))
+    return best
 
 
 # The peer code of issue 4 on this machine: ms per step and area change at
@@ -88,7 +101,8 @@ PEER = {"7p3": ("110-160", 135., "+4%"), "3p65": ("1150", 1150., "+4%")}
 def koshizuka_table(binary, workdir):
     lines = ["", "## Koshizuka & Oka dam break against the peer code", "",
              "Water column L = 0.146 m, height 2L, tank 4L, to t = 0.3 s "
-             "(`prm/dam_break_koshizuka_*.prm`), one thread, ParaView output every 10 steps. "
+             "(`prm/dam_break_koshizuka_*.prm`), one thread, ParaView output every 10 steps, "
+             f"fastest of {REPEAT} runs. "
              "Peer: a C++ PFEM code (CGAL + Eigen, PSPG P1-P1, Picard, Eigen SparseLU per "
              "iteration), as measured on this machine (issue 4).", "",
              "| h | particles (with walls) | steps | ms per step | peer ms per step | speed-up "
@@ -117,7 +131,10 @@ def main():
     parser.add_argument("--cases", default="39,77",
                         help="particles across the column width a (39: ~3 000, 77: ~12 000)")
     parser.add_argument("--output", default=os.path.join(ROOT, "doc", "benchmarks.md"))
+    parser.add_argument("--repeat", type=int, default=REPEAT,
+                        help="runs per case; the fastest is reported")
     args = parser.parse_args()
+    globals()["REPEAT"] = args.repeat
 
     binary = os.path.join(args.build, "step-pfem")
     cases = [int(n) for n in args.cases.split(",")]
@@ -144,7 +161,8 @@ def main():
              f"Machine: {machine()}.", "",
              "Command: `contrib/benchmark.py" +
              (f" --end-time {args.end_time}" if args.end_time != 0.05 else "") + "`", "",
-             "Milliseconds per time step (mean over the run), by phase:", ""]
+             f"Milliseconds per time step (mean over the run), by phase, of the fastest of "
+             f"{REPEAT} runs of each case:", ""]
     header = ["solver", "a/h", "h [mm]", "material particles", "mesh nodes", "cells",
               "steps"] + \
              phases + ["total", "peak RSS [MB]"]
@@ -169,9 +187,10 @@ def main():
             lines.append(f"- {label}: cost per step grows like N^{exponent:.2f} "
                          "(N = mesh nodes, between the two sizes).")
     lines += ["", "Wall times on this shared 2-core VM drift between runs by up to about 30% "
-              "(all phases alike); compare phases within one table, and rerun before "
-              "concluding on a few per cent. `valgrind --tool=callgrind` gives repeatable "
-              "instruction counts for such comparisons.", ""]
+              "(all phases alike, over minutes), hence the fastest of several runs. Compare "
+              "phases within one table, and rerun before concluding on a few per cent. "
+              "`valgrind --tool=callgrind` gives repeatable instruction counts for such "
+              "comparisons.", ""]
     lines += koshizuka
     lines += ["", "Notes on what was tried, and the column collapse timings: "
               "`doc/benchmark_notes.md`.", ""]
