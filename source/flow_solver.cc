@@ -244,7 +244,6 @@ namespace PFEM
     scratch.body_force_values.resize(n_q, Vector<double>(dim));
     scratch.local_solution.reinit(n);
     scratch.local_previous_solution.reinit(n);
-    scratch.column_indices.resize(n);
     scratch.matrix.reinit(n, n);
     scratch.rhs.reinit(n);
   }
@@ -273,6 +272,9 @@ namespace PFEM
     dof_handler.reinit(triangulation);
     dof_handler.distribute_dofs(fe);
     lagged_stabilisation.assign(triangulation.n_active_cells(), 0.);
+    cell_entry_positions.assign(std::size_t(triangulation.n_active_cells()) *
+                                  fe.n_dofs_per_cell() * fe.n_dofs_per_cell(),
+                                -1);
     // KLU orders the matrix itself (AMD): renumbering only costs set-up time
     // there (measured). ILU needs a bandwidth-reducing order.
     if (parameters.linear_solver == LinearSolverKind::iterative)
@@ -749,7 +751,7 @@ namespace PFEM
                 previous_values[scratch.dof_indices[i]];
           }
         assemble_cell_system(cell);
-        add_cell_to_system();
+        add_cell_to_system(cell->active_cell_index());
       }
     system_matrix.compress(VectorOperation::add);
     system_rhs.compress(VectorOperation::add);
@@ -759,7 +761,7 @@ namespace PFEM
 
   template <int dim>
   void
-  FlowSolver<dim>::add_cell_to_system()
+  FlowSolver<dim>::add_cell_to_system(const unsigned int cell_index)
   {
     const std::vector<types::global_dof_index> &dofs = scratch.dof_indices;
     if (std::any_of(dofs.begin(), dofs.end(), [this](const auto i) {
@@ -771,23 +773,35 @@ namespace PFEM
         return;
       }
 
-    // Most cells have no constrained DoF: add the cell matrix row by row
-    // with local Epetra indices, much cheaper than the general path.
+    // Most cells have no constrained DoF: add the cell matrix straight into
+    // the Epetra value array, at positions found once per mesh.
     Epetra_CrsMatrix &matrix = writable_epetra_matrix(system_matrix);
     const int         n      = dofs.size();
+    int              *row_start, *column;
+    double           *value;
+    const bool        contiguous =
+      matrix.StorageOptimized() && matrix.ExtractCrsDataPointers(row_start, column, value) == 0;
+    AssertThrow(contiguous, ExcMessage("the Epetra matrix is not in optimised storage"));
+    int *position = &cell_entry_positions[std::size_t(cell_index) * n * n];
+    if (position[0] < 0)
+      for (int i = 0; i < n; ++i)
+        {
+          const int row = matrix.LRID(static_cast<int>(dofs[i]));
+          for (int j = 0; j < n; ++j)
+            {
+              const int local_column = matrix.LCID(static_cast<int>(dofs[j]));
+              const int *entry =
+                std::find(column + row_start[row], column + row_start[row + 1], local_column);
+              AssertThrow(entry != column + row_start[row + 1],
+                          ExcMessage("cell entry missing from the sparsity pattern"));
+              position[i * n + j] = entry - column;
+            }
+        }
+    for (int k = 0; k < n * n; ++k)
+      value[position[k]] += (&scratch.matrix(0, 0))[k];
+    double *rhs = system_rhs.trilinos_vector()[0];
     for (int i = 0; i < n; ++i)
-      scratch.column_indices[i] = matrix.LCID(static_cast<int>(dofs[i]));
-    for (int i = 0; i < n; ++i)
-      {
-        const int error =
-          matrix.SumIntoMyValues(matrix.LRID(static_cast<int>(dofs[i])),
-                                 n,
-                                 &scratch.matrix(i, 0),
-                                 scratch.column_indices.data());
-        (void)error;
-        Assert(error == 0, ExcTrilinosError(error));
-      }
-    system_rhs.add(dofs, scratch.rhs);
+      rhs[system_rhs.trilinos_vector().Map().LID(static_cast<int>(dofs[i]))] += scratch.rhs(i);
   }
 
 

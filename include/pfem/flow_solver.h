@@ -224,7 +224,7 @@ namespace PFEM
 
     /// Add the cell matrix and right-hand side to the system.
     void
-    add_cell_to_system();
+    add_cell_to_system(unsigned int cell_index);
 
     /// Symmetric diagonal scaling of the system before the solve; with
     /// recompute_scaling false, the scaling of the last solve is applied.
@@ -275,6 +275,12 @@ namespace PFEM
     /// The diagonal scaling of the last linear solve.
     TrilinosWrappers::MPI::Vector dof_scaling;
 
+    /// Where each cell's matrix entries (row by row) lie in the value array
+    /// of the Epetra matrix, found in the first assembly on a mesh and
+    /// reused by the later ones (-1: not yet found). Cells with constrained
+    /// DoFs go through the AffineConstraints path instead.
+    std::vector<int> cell_entry_positions;
+
     /// Created once per setup; the update flags depend on the problem.
     std::unique_ptr<FEValues<dim>> fe_values;
 
@@ -282,7 +288,6 @@ namespace PFEM
     struct CellScratch
     {
       std::vector<types::global_dof_index> dof_indices;
-      std::vector<int>                     column_indices;
       std::vector<unsigned int>            dof_component;
 
       /// Cell DoF of velocity component c and base function a at
