@@ -35,6 +35,55 @@ def percent(value, reference):
     return "%+.1f%%" % (100 * (value / reference - 1))
 
 
+def plot(rows, scenes, path):
+    """Wall time (as a fraction of the reference preset's) against the
+    error (the larger of l_inf and h_inf): against the reference preset
+    (left) and against the measurement (right), with each scene's Pareto
+    front."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from tradeoff_study import pareto
+
+    figure, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    markers = {"fast": "o", "balanced": "s", "reference": "^"}
+    for index, scene in enumerate(scenes):
+        reference = rows[(scene, "reference")]
+        if reference["outcome"] != "ok":
+            continue
+        color = "C%d" % index
+        measured = []
+        for preset in PRESETS:
+            r = rows[(scene, preset)]
+            if r["outcome"] != "ok":
+                continue
+            time = float(r["wall_time_s"]) / float(reference["wall_time_s"])
+            deviation = max(abs(float(r[k]) / float(reference[k]) - 1.)
+                            for k in ("l_inf_mm", "h_inf_mm")) * 100.
+            axes[0].plot(time, deviation, markers[preset], color=color,
+                         label=scene if preset == "fast" else None)
+            if r["l_inf_error_pct"] and r["h_inf_error_pct"]:
+                error = max(abs(float(r["l_inf_error_pct"])), abs(float(r["h_inf_error_pct"])))
+                axes[1].plot(time, error, markers[preset], color=color,
+                             label=scene if preset == "fast" else None)
+                measured.append((time, error))
+        front = sorted(measured[i] for i in pareto(measured))
+        if front:
+            axes[1].plot(*zip(*front), "--", color=color, lw=1)
+            axes[1].plot(*zip(*front), "o", ms=12, mfc="none", color=color)
+    for preset, marker in markers.items():
+        axes[0].plot([], [], marker, color="gray", label=preset)
+    axes[0].set_ylabel("largest difference to the reference preset [%]")
+    axes[1].set_ylabel("largest error against the measurement [%]")
+    for axis in axes:
+        axis.set_xscale("log")
+        axis.set_xlabel("wall time / wall time of the reference preset")
+        axis.grid(True, which="both", alpha=0.3)
+        axis.legend(fontsize=7)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scenes", nargs="*", default=DEFAULT_SCENES)
@@ -82,7 +131,15 @@ def main():
                             r["volume_change_pct"], r["steps"], r["nonlinear_iterations"],
                             r["wall_time_s"], versus[2]))
     lines += ["", "Target (issue 5): 'fast' within 5% of the reference preset in l_inf and "
-              "h_inf, in a small fraction of its time."]
+              "h_inf, in a small fraction of its time.", "",
+              "![wall time against error](figures/presets_time_error.png)", "",
+              "Left: each preset's largest difference (l_inf or h_inf) to the reference "
+              "preset, against its wall time as a fraction of the reference's (circles "
+              "fast, squares balanced, triangles reference). Right: the largest error "
+              "against the measurement; each scene's Pareto front (the presets that no "
+              "other preset beats in both time and error) is circled and dashed."]
+    scenes = [os.path.splitext(os.path.basename(s))[0] for s in args.scenes]
+    plot(rows, scenes, os.path.join(ROOT, "doc", "figures", "presets_time_error.png"))
     validate_columns.write_document(lines, os.path.join(ROOT, "doc", "presets.md"))
     print("\n".join(lines))
     return 0 if validate_columns.all_ran(rows.values()) else 1
