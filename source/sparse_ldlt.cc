@@ -285,10 +285,30 @@ namespace PFEM
         lower_start[k + 1] = lower_row.size();
       }
 
+    // Where the entries of A and the rows of the children's update
+    // matrices land in each front (column-major, m x m).
+    std::vector<int> position_in_front(n);
+    front_index.resize(lower_row.size());
+    position_in_parent.assign(rows.size(), 0);
+    for (int s = 0; s < n_supernodes; ++s)
+      {
+        const int m = row_start[s + 1] - row_start[s];
+        for (int t = 0; t < m; ++t)
+          position_in_front[rows[row_start[s] + t]] = t;
+        for (int c = 0; c < first_column[s + 1] - first_column[s]; ++c)
+          for (int e = lower_start[first_column[s] + c]; e < lower_start[first_column[s] + c + 1];
+               ++e)
+            front_index[e] = c * m + position_in_front[lower_row[e]];
+        for (const int child : child_lists[s])
+          for (int e = row_start[child] + (first_column[child + 1] - first_column[child]);
+               e < row_start[child + 1];
+               ++e)
+            position_in_parent[e] = position_in_front[rows[e]];
+      }
+
     factor.resize(factor_start.back());
     front.resize(largest_front * largest_front);
     block.resize(largest_front * largest_front);
-    position_in_front.assign(n, 0);
   }
 
 
@@ -299,40 +319,36 @@ namespace PFEM
     const int n_supernodes = first_column.size() - 1;
     // Update matrices of the supernodes whose parent is not yet
     // factorised; the children of the next supernode are on top.
-    update_sizes.clear();
-    std::size_t value_top = 0, row_top = 0;
+    pending_children.clear();
+    std::size_t value_top = 0;
 
     for (int s = 0; s < n_supernodes; ++s)
       {
-        const int  first = first_column[s];
-        const int  ns    = first_column[s + 1] - first;
-        const int  m     = row_start[s + 1] - row_start[s];
-        const int  nu    = m - ns;
-        const int *row   = rows.data() + row_start[s];
-        for (int t = 0; t < m; ++t)
-          position_in_front[row[t]] = t;
+        const int first = first_column[s];
+        const int ns    = first_column[s + 1] - first;
+        const int m     = row_start[s + 1] - row_start[s];
+        const int nu    = m - ns;
 
         // The front: this supernode's columns of A plus its children's updates.
         MatrixMap F(front.data(), m, m, Eigen::OuterStride<>(m));
         for (int c = 0; c < ns; ++c)
           F.col(c).tail(m - c).setZero();
         F.bottomRightCorner(nu, nu).triangularView<Eigen::Lower>().setZero();
-        for (int c = 0; c < ns; ++c)
-          for (int e = lower_start[first + c]; e < lower_start[first + c + 1]; ++e)
-            F(position_in_front[lower_row[e]], c) += value[lower_source[e]];
+        for (int e = lower_start[first]; e < lower_start[first + ns]; ++e)
+          front[front_index[e]] += value[lower_source[e]];
         for (int child = 0; child < n_children[s]; ++child)
           {
-            const std::size_t size = update_sizes.back();
-            update_sizes.pop_back();
-            value_top -= size * size;
-            row_top -= size;
-            const int    *child_row = update_rows.data() + row_top;
-            const double *U         = update_values.data() + value_top;
-            for (std::size_t a = 0; a < size; ++a)
+            const int c = pending_children.back();
+            pending_children.pop_back();
+            const int size = row_start[c + 1] - row_start[c] - (first_column[c + 1] - first_column[c]);
+            value_top -= std::size_t(size) * size;
+            const int    *position = position_in_parent.data() + row_start[c + 1] - size;
+            const double *U        = update_values.data() + value_top;
+            for (int a = 0; a < size; ++a)
               {
-                const int pa = position_in_front[child_row[a]];
-                for (std::size_t b = a; b < size; ++b)
-                  F(position_in_front[child_row[b]], pa) += U[a * size + b];
+                double *column = front.data() + std::size_t(position[a]) * m;
+                for (int b = a; b < size; ++b)
+                  column[position[b]] += U[a * size + b];
               }
           }
 
@@ -362,16 +378,11 @@ namespace PFEM
             // Push the update matrix (lower triangle, by columns).
             if (update_values.size() < value_top + std::size_t(nu) * nu)
               update_values.resize(2 * (value_top + std::size_t(nu) * nu));
-            if (update_rows.size() < row_top + nu)
-              update_rows.resize(2 * (row_top + nu));
-            std::copy(row + ns, row + m, update_rows.begin() + row_top);
             double *U = update_values.data() + value_top;
             for (int a = 0; a < nu; ++a)
-              for (int b = a; b < nu; ++b)
-                U[a * nu + b] = F(ns + b, ns + a);
-            update_sizes.push_back(nu);
+              std::copy(&F(ns + a, ns + a), &F(ns + a, ns + a) + (nu - a), U + a * nu + a);
+            pending_children.push_back(s);
             value_top += std::size_t(nu) * nu;
-            row_top += nu;
           }
 
         MatrixMap(factor.data() + factor_start[s], m, ns, Eigen::OuterStride<>(m)) =

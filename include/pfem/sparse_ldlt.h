@@ -67,10 +67,13 @@ namespace PFEM
     std::vector<std::size_t> factor_start;
     std::vector<double>      factor;
 
+    // Where the lower entries of A go in their supernode's front, and
+    // where the rows of a supernode below its pivots go in its parent's.
+    std::vector<int> front_index, position_in_parent;
+
     // Work space of the numerical phase.
-    std::vector<double>      front, block, update_values;
-    std::vector<int>         position_in_front, update_rows;
-    std::vector<std::size_t> update_sizes;
+    std::vector<double> front, block, update_values;
+    std::vector<int>    pending_children;
   };
 } // namespace PFEM
 
