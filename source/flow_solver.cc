@@ -799,9 +799,11 @@ namespace PFEM
         }
     for (int k = 0; k < n * n; ++k)
       value[position[k]] += (&scratch.matrix(0, 0))[k];
-    double *rhs = system_rhs.trilinos_vector()[0];
+    const Epetra_BlockMap &map = system_rhs.trilinos_vector().Map();
+    double                *rhs = system_rhs.trilinos_vector()[0];
     for (int i = 0; i < n; ++i)
-      rhs[system_rhs.trilinos_vector().Map().LID(static_cast<int>(dofs[i]))] += scratch.rhs(i);
+      rhs[map.LinearMap() ? static_cast<int>(dofs[i]) - map.MinMyGID() :
+                            map.LID(static_cast<int>(dofs[i]))] += scratch.rhs(i);
   }
 
 
