@@ -11,7 +11,7 @@ the measurement where the scene has one. Then doc/tradeoff_<scene>.md and a
 PNG of wall time against error with the Pareto front marked.
 
 Usage: contrib/tradeoff_study.py SCENE.prm [--jobs N] [--build DIR] [--out DIR]
-           [--spacings 3e-3,1.5e-3,0.75e-3] [--quick]
+           [--spacings 3e-3,1.5e-3,0.75e-3] [--extra-spacings 0.75e-3] [--quick]
 --quick: a coarse demonstration grid (spacings 5 and 3 mm) that runs in minutes.
 """
 import argparse
@@ -117,11 +117,16 @@ def main():
     parser.add_argument("--spacings", default="3e-3,1.5e-3,0.75e-3")
     parser.add_argument("--grid", choices=["one-at-a-time", "full"], default="one-at-a-time")
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--extra-spacings", default="",
+                        help="further spacings run at the base point only, not part of "
+                             "the reference (e.g. a finer one too costly for the grid)")
     args = parser.parse_args()
 
     spacings = ["5e-3", "3e-3"] if args.quick else args.spacings.split(",")
     all_knobs = knobs(spacings, args.quick)
     points, finest = grid(all_knobs, args.grid == "full")
+    base = {name: b for name, _, _, b in all_knobs}
+    points += [dict(base, h=h) for h in args.extra_spacings.split(",") if h]
     entries = {name: entry for name, entry, _, _ in all_knobs}
     scene_name = os.path.splitext(os.path.basename(args.scene))[0]
     out = os.path.join(args.out, scene_name)
@@ -173,10 +178,14 @@ def main():
 
     md = os.path.join(ROOT, "doc", "tradeoff_%s%s.md" % (scene_name, "_quick" if args.quick else ""))
     lines = ["# Speed-accuracy trade: %s%s" % (scene_name, " (quick grid)" if args.quick else ""), "",
-             "Written by `contrib/tradeoff_study.py %s%s`. One knob varied at a time around "
-             "the base point; the reference is the finest run. Pareto front (wall time "
-             "against profile difference) marked with *. Figure: `%s`. Machine: %s." % (
+             "Written by `contrib/tradeoff_study.py %s%s%s%s`. One knob varied at a time "
+             "around the base point; the reference is the finest run of the grid%s. Pareto "
+             "front (wall time against profile difference) marked with *. Figure: `%s`. "
+             "Machine: %s." % (
                  os.path.relpath(args.scene, ROOT), " --quick" if args.quick else "",
+                 "" if args.quick else " --spacings " + args.spacings,
+                 " --extra-spacings " + args.extra_spacings if args.extra_spacings else "",
+                 " (the extra spacings are not part of it)" if args.extra_spacings else "",
                  os.path.relpath(png, ROOT), machine()), "",
              "| " + " | ".join(columns) + " | front |", "|" + "---|" * (len(columns) + 1)]
     for i, r in enumerate(table):

@@ -9,7 +9,9 @@
 // a = H/2. The exact profile is the Dirichlet data at the channel ends.
 // Both iterations must reach the same solution (to 1e-5: Picard contracts
 // slowly, so its error is well above its 1e-8 step tolerance), close to the
-// exact one, and Anderson in fewer iterations.
+// exact one, and Anderson in fewer iterations. The other symmetric solver
+// paths (Eigen_LDLT, and the reuse of a factor as a BiCGSTAB
+// preconditioner) must reach the same solution.
 
 #include <deal.II/base/function.h>
 
@@ -21,6 +23,7 @@
 #include <pfem/flow_solver.h>
 
 #include <cmath>
+#include <string>
 
 #include "tests.h"
 
@@ -65,17 +68,21 @@ namespace
   };
 
   Result
-  solve_channel(const bool anderson)
+  solve_channel(const bool anderson,
+                const std::string &package = "Supernodal_LDLT",
+                const bool         reuse_factorisation = false)
   {
     Triangulation<dim> triangulation;
     GridGenerator::subdivided_hyper_rectangle_with_simplices(
       triangulation, {32, 16}, Point<dim>(0., 0.), Point<dim>(length, height));
 
-    // Defaults: P1-P1 PSPG (symmetric), Eigen LDLT, Anderson depth 5.
+    // Defaults: P1-P1 PSPG (symmetric), Anderson depth 5.
     Parameters::FlowSolver parameters   = PFEMTests::default_flow_solver_parameters();
     parameters.nonlinear_tolerance      = 1e-8;
     parameters.max_nonlinear_iterations = 2000;
     parameters.anderson_acceleration    = anderson;
+    parameters.direct_solver_package    = package;
+    parameters.reuse_factorisation      = reuse_factorisation;
 
     Regularisation regularisation;
     regularisation.min_strain_rate = 1e-3;
@@ -153,5 +160,25 @@ main(int argc, char **argv)
   deallog << "Anderson needs at most half the Picard iterations: "
           << PFEMTests::check(2 * anderson.report.nonlinear_iterations <=
                               picard.report.nonlinear_iterations)
+          << std::endl;
+
+  // The other symmetric solver paths reach the same solution: Eigen's
+  // simplicial LDLT, and the reuse of an earlier factor as a BiCGSTAB
+  // preconditioner (with both factorisations).
+  const auto relative_change = [&](const Result &r) {
+    Vector<double> d = r.solution;
+    d -= anderson.solution;
+    return d.l2_norm() / anderson.solution.l2_norm();
+  };
+  const Result eigen_ldlt = solve_channel(true, "Eigen_LDLT");
+  const Result reuse      = solve_channel(true, "Supernodal_LDLT", true);
+  const Result reuse_eigen = solve_channel(true, "Eigen_LDLT", true);
+  deallog << "Eigen_LDLT and Supernodal_LDLT agree to 1e-8: "
+          << PFEMTests::check(eigen_ldlt.report.converged && relative_change(eigen_ldlt) < 1e-8)
+          << std::endl;
+  deallog << "Reuse factorisation (both packages) agrees to 1e-6: "
+          << PFEMTests::check(reuse.report.converged && reuse_eigen.report.converged &&
+                              relative_change(reuse) < 1e-6 &&
+                              relative_change(reuse_eigen) < 1e-6)
           << std::endl;
 }
