@@ -430,6 +430,16 @@ namespace PFEM
                         "e.g. 'abs(area_change_rel) <= 0.01; front_x_m >= "
                         "0.07'. Each is printed with yes/NO at the end of the "
                         "run; if one fails, the exit code is 4.");
+      prm.declare_entry("Maximum area change",
+                        "0.25",
+                        Patterns::Double(0.),
+                        "Stop the run (numerical failure, exit code 3) when "
+                        "the area of the mesh differs from the initial one "
+                        "by more than this fraction. Such a change means an "
+                        "unstable solution: the material was torn apart and "
+                        "the alpha shape spans empty space, or it collapsed. "
+                        "The largest change of a stable run measured so far "
+                        "is 9.5% (doc/extreme_cases.md). 0: no check.");
     }
     prm.leave_subsection();
 
@@ -573,7 +583,8 @@ namespace PFEM
     prm.leave_subsection();
 
     prm.enter_subsection("Checks");
-    checks = parse_bounds(prm.get("Bounds"));
+    checks            = parse_bounds(prm.get("Bounds"));
+    max_area_change   = prm.get_double("Maximum area change");
     prm.leave_subsection();
 
     prm.enter_subsection("Output");

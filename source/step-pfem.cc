@@ -130,6 +130,8 @@ namespace PFEM
     max_particle_speed() const;
     double
     kinetic_energy() const;
+    void
+    check_area_change() const;
     double
     max_displacement() const;
     double
@@ -601,6 +603,24 @@ namespace PFEM
   }
 
 
+  // Quasi-incompressible material keeps its area; a large change means the
+  // solution broke down (particles flung apart, an alpha shape spanning the
+  // gaps), and the results after it mean nothing.
+  void
+  PFEMProblem::check_area_change() const
+  {
+    const double change = mesh.area / initial_area - 1.;
+    if (parameters.max_area_change > 0. && std::abs(change) > parameters.max_area_change)
+      {
+        std::ostringstream message;
+        message << "step " << step << " at t = " << time << " s: the area changed by "
+                << 100. * change << "% since the start, more than Checks/Maximum area change = "
+                << parameters.max_area_change << "; the solution is unstable; stopping";
+        throw NumericalFailure(message.str());
+      }
+  }
+
+
   // For still water: the largest deviation of the particle pressures from
   // rho g (H - y), H the highest material particle, relative to rho g H.
   double
@@ -998,6 +1018,7 @@ namespace PFEM
         const unsigned int inserted_before = inserted, removed_before = removed;
         update_particle_distribution();
         remesh();
+        check_area_change();
 
         const Deposit deposit = measure_deposit();
         time_series.write_row({double(step),

@@ -66,3 +66,9 @@ file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control)
 # An output directory that cannot be created: one line naming the entry.
 pfem_expect_failure(step_pfem_unwritable_output "Output/Directory: cannot create '/proc/pfem_test'"
   ${CMAKE_CURRENT_SOURCE_DIR}/hydrostatic_column.prm --set Output/Directory=/proc/pfem_test)
+
+# The area check stops a run whose area drifts beyond Checks/Maximum area
+# change (here set far below the change of any run: 0.17% after one step).
+pfem_expect_failure(step_pfem_area_check "the area changed by"
+  ${CMAKE_CURRENT_SOURCE_DIR}/dam_break_short.prm --set "Checks/Maximum area change=1e-6"
+  --set Output/Directory=area_check --overwrite)

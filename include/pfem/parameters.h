@@ -177,6 +177,10 @@ namespace PFEM
     };
     std::vector<Bound> checks;
 
+    /// Stop when the mesh area differs from the initial one by more than
+    /// this fraction (0: no check).
+    double max_area_change;
+
     /// Every entry as used (file and overrides applied), in .prm syntax;
     /// a run writes it to parameters.prm in its output directory.
     std::string effective_parameters;
