@@ -138,9 +138,10 @@ def main():
                                          args.build, out, rerun=False)
     reference = os.path.join(out, label(finest), scene_name)
 
-    table = []
+    table, failed = [], []
     for point, row in zip(points, rows):
         if row["outcome"] != "ok":
+            failed.append((point, row["outcome"]))
             continue
         run = os.path.join(out, row["label"], scene_name)
         error = row["l_inf_error_pct"]
@@ -191,6 +192,10 @@ def main():
     for i, r in enumerate(table):
         lines.append("| " + " | ".join(str(r[c]) for c in columns) + " | %s |" %
                      ("*" if i in front else ""))
+    if failed:
+        lines += ["", "Runs that did not reach their end (not in the table or the figure):", ""]
+        lines += ["- %s: %s" % (", ".join("%s = %s" % kv for kv in sorted(point.items())), outcome)
+                  for point, outcome in failed]
     with open(md, "w") as f:
         f.write("\n".join(lines) + "\n")
     print("wrote", md, "and", png)
