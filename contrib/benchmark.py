@@ -77,20 +77,17 @@ def run_scene(binary, scene, outdir, extra=""):
                 f"  set Timing = true\n  set Overwrite = true\nend\n" + extra)
     env = dict(os.environ, DEAL_II_NUM_THREADS="1", OMP_NUM_THREADS="1")
     cmd = ["/usr/bin/time", "-v", binary, prm]
-    best = None
+    fastest, peak_rss_kb = None, 0
     for _ in range(REPEAT):
         result = subprocess.run(cmd, env=env, capture_output=True, text=True)
         if result.returncode != 0:
             sys.exit(f"benchmark run failed:\n{result.stdout}\n{result.stderr}")
-        rss_kb = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)",
-                               result.stderr).group(1))
-        summary = read_name_value(os.path.join(outdir, "summary.csv"))
+        peak_rss_kb = max(peak_rss_kb, int(re.search(
+            r"Maximum resident set size \(kbytes\): (\d+)", result.stderr).group(1)))
         timing = read_name_value(os.path.join(outdir, "timing.csv"))
-        if best is None or float(timing["total"]) < float(best[1]["total"]):
-            best = (summary, timing, max(rss_kb, best[2] if best else 0))
-        else:
-            best = (best[0], best[1], max(rss_kb, best[2]))
-    return best
+        if fastest is None or float(timing["total"]) < float(fastest[1]["total"]):
+            fastest = (read_name_value(os.path.join(outdir, "summary.csv")), timing)
+    return fastest[0], fastest[1], peak_rss_kb
 
 
 # The peer code of issue 4 on this machine: ms per step and area change at

@@ -54,10 +54,14 @@ def knobs(spacings, quick):
     return all_knobs
 
 
+def base_point(all_knobs):
+    return {name: b for name, _, _, b in all_knobs}
+
+
 def grid(all_knobs, full):
     """The runs, and the reference: the base point with the smallest spacing,
     time step and tolerance of the grid."""
-    base = {name: b for name, _, _, b in all_knobs}
+    base = base_point(all_knobs)
     points = []
     if full:
         for values in itertools.product(*[v for _, _, v, _ in all_knobs]):
@@ -125,8 +129,7 @@ def main():
     spacings = ["5e-3", "3e-3"] if args.quick else args.spacings.split(",")
     all_knobs = knobs(spacings, args.quick)
     points, finest = grid(all_knobs, args.grid == "full")
-    base = {name: b for name, _, _, b in all_knobs}
-    points += [dict(base, h=h) for h in args.extra_spacings.split(",") if h]
+    points += [dict(base_point(all_knobs), h=h) for h in args.extra_spacings.split(",") if h]
     entries = {name: entry for name, entry, _, _ in all_knobs}
     scene_name = os.path.splitext(os.path.basename(args.scene))[0]
     out = os.path.join(args.out, scene_name)

@@ -14,7 +14,6 @@ namespace PFEM
   namespace
   {
     using MatrixMap = Eigen::Map<Eigen::MatrixXd, 0, Eigen::OuterStride<>>;
-    using VectorMap = Eigen::Map<Eigen::VectorXd>;
 
     /// AMD order of the symmetric pattern: permuted k is original order[k].
     std::vector<int>
@@ -160,7 +159,7 @@ namespace PFEM
 
     // Column counts of L, in unknowns: row k of L is the set of groups met
     // when walking up the tree from each i < k with a(k,i) != 0, until k.
-    std::vector<int> count(n_groups), mark(n_groups, -1), children(n_groups, 0);
+    std::vector<int> count(n_groups), mark(n_groups, -1);
     for (int k = 0; k < n_groups; ++k)
       {
         count[k] += ordered_width(k);
@@ -171,8 +170,6 @@ namespace PFEM
               mark[j] = k;
               count[j] += ordered_width(k);
             }
-        if (parent[k] != -1)
-          ++children[parent[k]];
       }
 
     // Supernodes: group j joins the supernode that ends with its child j-1
@@ -180,8 +177,8 @@ namespace PFEM
     // grows from count[j-1] to width(j-1) + count[j]); fundamental
     // supernodes (no zeros) are the case relaxed_zeros = 0.
     std::vector<int> first_group(1, 0);
-    std::size_t      columns = ordered_width(0), entries = 0, zeros = 0;
-    entries = std::size_t(columns) * count[0];
+    std::size_t      columns = ordered_width(0), zeros = 0;
+    std::size_t      entries = columns * count[0];
     for (int j = 1; j < n_groups; ++j)
       {
         const std::size_t growth = ordered_width(j - 1) + count[j] - count[j - 1];
@@ -272,7 +269,7 @@ namespace PFEM
 
     // The lower triangle of the permuted matrix, by columns.
     lower_start.assign(n + 1, 0);
-    lower_row.clear();
+    std::vector<int> lower_row;
     lower_source.clear();
     for (int k = 0; k < n; ++k)
       {

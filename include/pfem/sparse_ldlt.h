@@ -55,9 +55,9 @@ namespace PFEM
     // Order: permuted index k is original index permutation[k].
     std::vector<int> permutation;
 
-    // The lower triangle of the permuted matrix by columns: the rows and
-    // the positions of the entries in the value array of factorize().
-    std::vector<int> lower_start, lower_row, lower_source;
+    // The lower triangle of the permuted matrix by columns: the positions
+    // of its entries in the value array of factorize().
+    std::vector<int> lower_start, lower_source;
 
     // Supernode s holds the columns first_column[s] .. first_column[s+1]-1
     // of L; its rows (pivots first, sorted) are
