@@ -223,6 +223,8 @@ namespace PFEM
     scratch.dof_component.resize(n);
     for (unsigned int i = 0; i < n; ++i)
       scratch.dof_component[i] = fe.system_to_component_index(i).first;
+    for (unsigned int i = 0; i < n; ++i)
+      dof_base_function.push_back(fe.system_to_component_index(i).second);
 
     const unsigned int n_velocity = fe.base_element(0).n_dofs_per_cell();
     const unsigned int n_pressure = fe.base_element(1).n_dofs_per_cell();
@@ -405,7 +407,7 @@ namespace PFEM
     for (unsigned int q = 0; q < n_q; ++q)
       {
         Tensor<2, dim> velocity_gradient;
-        RheologyInput  input;
+        double         pressure = 0.;
         for (unsigned int i = 0; i < cell_values.dofs_per_cell; ++i)
           {
             const unsigned int component = scratch.dof_component[i];
@@ -413,16 +415,12 @@ namespace PFEM
               velocity_gradient[component] +=
                 local_solution[i] * cell_values.shape_grad(i, q);
             else
-              input.pressure +=
-                local_solution[i] * cell_values.shape_value(i, q);
+              pressure += local_solution[i] * cell_values.shape_value(i, q);
           }
-        input.strain_rate = effective_strain_rate(velocity_gradient);
-        if (!cell_accumulated_strain.empty())
-          input.accumulated_strain =
-            cell_accumulated_strain[cell_values.get_cell()->active_cell_index()];
-        viscosity[q]      = rheology.evaluate(input).viscosity;
-        if (strain_rate != nullptr)
-          (*strain_rate)[q] = input.strain_rate;
+        viscosity[q] = viscosity_at(velocity_gradient,
+                                    pressure,
+                                    cell_values.get_cell()->active_cell_index(),
+                                    strain_rate ? &(*strain_rate)[q] : nullptr);
       }
   }
 
@@ -430,13 +428,30 @@ namespace PFEM
 
   template <int dim>
   double
-  FlowSolver<dim>::stabilisation_parameter(
-    const typename DoFHandler<dim>::active_cell_iterator &cell,
-    const double                                          mean_viscosity) const
+  FlowSolver<dim>::viscosity_at(const Tensor<2, dim> &velocity_gradient,
+                                const double          pressure,
+                                const unsigned int    cell_index,
+                                double               *strain_rate) const
+  {
+    RheologyInput input;
+    input.pressure    = pressure;
+    input.strain_rate = effective_strain_rate(velocity_gradient);
+    if (!cell_accumulated_strain.empty())
+      input.accumulated_strain = cell_accumulated_strain[cell_index];
+    if (strain_rate != nullptr)
+      *strain_rate = input.strain_rate;
+    return rheology.evaluate(input).viscosity;
+  }
+
+
+
+  template <int dim>
+  double
+  FlowSolver<dim>::stabilisation_parameter(const double h,
+                                           const double mean_viscosity) const
   {
     if (parameters.discretisation != Discretisation::p1p1_pspg)
       return 0.;
-    const double h = longest_edge(cell);
     return 1. / (parameters.pspg_viscous_constant * mean_viscosity / (h * h) +
                  parameters.pspg_inertia_constant * inertia_coefficient);
   }
@@ -445,15 +460,15 @@ namespace PFEM
 
   template <int dim>
   double
-  FlowSolver<dim>::step_stabilisation_parameter(
-    const typename DoFHandler<dim>::active_cell_iterator &cell,
-    const double                                          mean_viscosity)
+  FlowSolver<dim>::step_stabilisation_parameter(const unsigned int cell_index,
+                                                const double       h,
+                                                const double mean_viscosity)
   {
     if (!parameters.lag_stabilisation)
-      return stabilisation_parameter(cell, mean_viscosity);
-    double &tau = lagged_stabilisation[cell->active_cell_index()];
+      return stabilisation_parameter(h, mean_viscosity);
+    double &tau = lagged_stabilisation[cell_index];
     if (first_iteration)
-      tau = stabilisation_parameter(cell, mean_viscosity);
+      tau = stabilisation_parameter(h, mean_viscosity);
     return tau;
   }
 
@@ -637,63 +652,153 @@ namespace PFEM
       }
     if (!std::isfinite(viscosity_integral))
       throw NumericalFailure("the rheology gave a non-finite viscosity");
-    const double tau =
-      step_stabilisation_parameter(cell, viscosity_integral / measure);
+    const double tau = step_stabilisation_parameter(cell->active_cell_index(),
+                                                    longest_edge(cell),
+                                                    viscosity_integral / measure);
     evaluate_explicit_terms();
 
     scratch.matrix = 0.;
     scratch.rhs    = 0.;
-    if (velocity_degree(parameters.discretisation) == 1)
-      add_linear_element_terms(viscosity_integral, measure, tau);
-    else
-      for (unsigned int q = 0; q < n_q; ++q)
-        {
-          load_shape_functions(q);
-          const double dx = values.JxW(q);
-          add_value_terms(q, dx, tau);
-          add_gradient_terms(scratch.viscosity[q] * dx, tau * dx);
-        }
+    for (unsigned int q = 0; q < n_q; ++q)
+      {
+        load_shape_functions(q);
+        const double dx = values.JxW(q);
+        add_value_terms(q, dx, tau);
+        add_gradient_terms(scratch.viscosity[q] * dx, tau * dx);
+      }
   }
 
 
 
   template <int dim>
   void
-  FlowSolver<dim>::add_linear_element_terms(const double viscosity_integral,
-                                            const double measure,
-                                            const double tau)
+  FlowSolver<dim>::compute_linear_cells()
   {
-    // P1-P1 on an affine simplex: all gradients are constant, so every term
-    // is a gradient times an integral of at most two shape function values.
-    // Velocity and pressure share the base element.
-    constexpr unsigned int n = dim + 1;
-    AssertDimension(scratch.velocity_phi.size(), n);
-    const FEValues<dim> &values = *fe_values;
+    constexpr unsigned int n   = LinearCell::n;
+    FEValues<dim>         &values = *fe_values;
+    const unsigned int     n_q    = quadrature.size();
+    linear_cells.resize(dof_handler.get_triangulation().n_active_cells());
+    linear_cell_JxW.resize(linear_cells.size() * n_q);
+    linear_shape_values.reinit(n_q, n);
 
-    double         mass[n][n]                  = {};
-    double         mean[n]                     = {};
-    double         previous_pressure_moment[n] = {};
-    Tensor<1, dim> force_moment[n];
-    Tensor<1, dim> pspg_force_integral;
-    for (unsigned int q = 0; q < values.n_quadrature_points; ++q)
+    const bool need_previous =
+      inertia_coefficient != 0. || compressibility_coefficient != 0.;
+    for (const auto &cell : dof_handler.active_cell_iterators())
       {
-        const double          dx    = values.JxW(q);
-        const Tensor<1, dim> &force = scratch.explicit_force[q];
-        pspg_force_integral += dx * scratch.pspg_force[q];
+        const unsigned int index = cell->active_cell_index();
+        LinearCell        &data  = linear_cells[index];
+        values.reinit(cell);
+        cell->get_dof_indices(scratch.dof_indices);
+        std::copy(scratch.dof_indices.begin(), scratch.dof_indices.end(), data.dofs.begin());
+        data.has_constrained_dof =
+          std::any_of(data.dofs.begin(), data.dofs.end(), [this](const auto i) {
+            return constraints.is_constrained(i);
+          });
+        if (need_previous)
+          for (unsigned int i = 0; i < data.dofs.size(); ++i)
+            scratch.local_previous_solution[i] = previous_values[data.dofs[i]];
+        evaluate_explicit_terms();
+
+        data.longest_edge        = longest_edge(cell);
+        data.pspg_force_integral = Tensor<1, dim>();
         for (unsigned int a = 0; a < n; ++a)
           {
-            const double phi_a = values.shape_value(scratch.pressure_dof[a], q);
-            mean[a] += dx * phi_a;
-            force_moment[a] += (dx * phi_a) * force;
-            previous_pressure_moment[a] +=
-              dx * phi_a * scratch.previous_pressure[q];
+            data.gradient[a]                 = values.shape_grad(scratch.pressure_dof[a], 0);
+            data.mean[a]                     = 0.;
+            data.previous_pressure_moment[a] = 0.;
+            data.force_moment[a]             = Tensor<1, dim>();
             for (unsigned int b = 0; b < n; ++b)
-              mass[a][b] +=
-                dx * phi_a * values.shape_value(scratch.pressure_dof[b], q);
+              data.mass[a][b] = 0.;
+          }
+        for (unsigned int q = 0; q < n_q; ++q)
+          {
+            const double          dx    = values.JxW(q);
+            const Tensor<1, dim> &force = scratch.explicit_force[q];
+            linear_cell_JxW[index * n_q + q] = dx;
+            data.pspg_force_integral += dx * scratch.pspg_force[q];
+            for (unsigned int a = 0; a < n; ++a)
+              {
+                const double phi_a = values.shape_value(scratch.pressure_dof[a], q);
+                linear_shape_values(q, a) = phi_a;
+                data.mean[a] += dx * phi_a;
+                data.force_moment[a] += (dx * phi_a) * force;
+                data.previous_pressure_moment[a] += dx * phi_a * scratch.previous_pressure[q];
+                for (unsigned int b = 0; b < n; ++b)
+                  data.mass[a][b] += dx * phi_a * values.shape_value(scratch.pressure_dof[b], q);
+              }
           }
       }
+  }
 
-    load_shape_functions(0);
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::assemble_linear_cell(const unsigned int cell_index)
+  {
+    const LinearCell  &data = linear_cells[cell_index];
+    const unsigned int n_q  = quadrature.size();
+    const double      *JxW  = &linear_cell_JxW[cell_index * n_q];
+    std::copy(data.dofs.begin(), data.dofs.end(), scratch.dof_indices.begin());
+
+    // The viscosity at the quadrature points, as evaluate_rheology() would
+    // compute it, with the cell's constant gradients.
+    double viscosity_integral = 0., measure = 0.;
+    if (rheology.is_linear())
+      for (unsigned int q = 0; q < n_q; ++q)
+        {
+          viscosity_integral += rheology.evaluate(RheologyInput()).viscosity * JxW[q];
+          measure += JxW[q];
+        }
+    else
+      {
+        Tensor<2, dim> velocity_gradient;
+        for (unsigned int i = 0; i < data.dofs.size(); ++i)
+          if (scratch.dof_component[i] < dim)
+            velocity_gradient[scratch.dof_component[i]] +=
+              current_values[data.dofs[i]] * data.gradient[dof_base_function[i]];
+        for (unsigned int q = 0; q < n_q; ++q)
+          {
+            double pressure = 0.;
+            for (unsigned int i = 0; i < data.dofs.size(); ++i)
+              if (scratch.dof_component[i] == dim)
+                pressure +=
+                  current_values[data.dofs[i]] * linear_shape_values(q, dof_base_function[i]);
+            viscosity_integral +=
+              viscosity_at(velocity_gradient, pressure, cell_index) * JxW[q];
+            measure += JxW[q];
+          }
+      }
+    if (!std::isfinite(viscosity_integral))
+      throw NumericalFailure("the rheology gave a non-finite viscosity");
+    const double tau = step_stabilisation_parameter(cell_index,
+                                                    data.longest_edge,
+                                                    viscosity_integral / measure);
+
+    scratch.matrix = 0.;
+    scratch.rhs    = 0.;
+    add_linear_element_terms(data, viscosity_integral, measure, tau);
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::add_linear_element_terms(const LinearCell &cell,
+                                            const double      viscosity_integral,
+                                            const double      measure,
+                                            const double      tau)
+  {
+    // Velocity and pressure share the base element.
+    constexpr unsigned int n = LinearCell::n;
+    AssertDimension(scratch.velocity_phi.size(), n);
+    const auto &mass                     = cell.mass;
+    const auto &mean                     = cell.mean;
+    const auto &previous_pressure_moment = cell.previous_pressure_moment;
+    const auto &force_moment             = cell.force_moment;
+    const auto &pspg_force_integral      = cell.pspg_force_integral;
+    for (unsigned int a = 0; a < n; ++a)
+      scratch.velocity_grad[a] = scratch.pressure_grad[a] = cell.gradient[a];
     add_gradient_terms(viscosity_integral, tau * measure);
 
     FullMatrix<double> &matrix          = scratch.matrix;
@@ -734,6 +839,21 @@ namespace PFEM
     system_matrix = 0.;
     system_rhs    = 0.;
 
+    const SystemArrays arrays = system_arrays();
+    if (velocity_degree(parameters.discretisation) == 1)
+      {
+        if (first_iteration)
+          compute_linear_cells();
+        for (unsigned int c = 0; c < linear_cells.size(); ++c)
+          {
+            assemble_linear_cell(c);
+            add_cell_to_system(c, linear_cells[c].has_constrained_dof, arrays);
+          }
+        system_matrix.compress(VectorOperation::add);
+        system_rhs.compress(VectorOperation::add);
+        return;
+      }
+
     const bool need_iterate = !rheology.is_linear();
     const bool need_previous =
       inertia_coefficient != 0. || compressibility_coefficient != 0.;
@@ -751,7 +871,11 @@ namespace PFEM
                 previous_values[scratch.dof_indices[i]];
           }
         assemble_cell_system(cell);
-        add_cell_to_system(cell->active_cell_index());
+        const bool has_constrained_dof =
+          std::any_of(scratch.dof_indices.begin(),
+                      scratch.dof_indices.end(),
+                      [this](const auto i) { return constraints.is_constrained(i); });
+        add_cell_to_system(cell->active_cell_index(), has_constrained_dof, arrays);
       }
     system_matrix.compress(VectorOperation::add);
     system_rhs.compress(VectorOperation::add);
@@ -760,13 +884,30 @@ namespace PFEM
 
 
   template <int dim>
+  typename FlowSolver<dim>::SystemArrays
+  FlowSolver<dim>::system_arrays()
+  {
+    Epetra_CrsMatrix &matrix = writable_epetra_matrix(system_matrix);
+    SystemArrays      arrays;
+    const bool        contiguous =
+      matrix.StorageOptimized() &&
+      matrix.ExtractCrsDataPointers(arrays.row_start, arrays.column, arrays.value) == 0;
+    AssertThrow(contiguous, ExcMessage("the Epetra matrix is not in optimised storage"));
+    arrays.rhs     = system_rhs.trilinos_vector()[0];
+    arrays.rhs_map = &system_rhs.trilinos_vector().Map();
+    return arrays;
+  }
+
+
+
+  template <int dim>
   void
-  FlowSolver<dim>::add_cell_to_system(const unsigned int cell_index)
+  FlowSolver<dim>::add_cell_to_system(const unsigned int  cell_index,
+                                      const bool          has_constrained_dof,
+                                      const SystemArrays &arrays)
   {
     const std::vector<types::global_dof_index> &dofs = scratch.dof_indices;
-    if (std::any_of(dofs.begin(), dofs.end(), [this](const auto i) {
-          return constraints.is_constrained(i);
-        }))
+    if (has_constrained_dof)
       {
         constraints.distribute_local_to_global(
           scratch.matrix, scratch.rhs, dofs, system_matrix, system_rhs);
@@ -775,35 +916,31 @@ namespace PFEM
 
     // Most cells have no constrained DoF: add the cell matrix straight into
     // the Epetra value array, at positions found once per mesh.
-    Epetra_CrsMatrix &matrix = writable_epetra_matrix(system_matrix);
-    const int         n      = dofs.size();
-    int              *row_start, *column;
-    double           *value;
-    const bool        contiguous =
-      matrix.StorageOptimized() && matrix.ExtractCrsDataPointers(row_start, column, value) == 0;
-    AssertThrow(contiguous, ExcMessage("the Epetra matrix is not in optimised storage"));
-    int *position = &cell_entry_positions[std::size_t(cell_index) * n * n];
+    const int n        = dofs.size();
+    int      *position = &cell_entry_positions[std::size_t(cell_index) * n * n];
     if (position[0] < 0)
-      for (int i = 0; i < n; ++i)
-        {
-          const int row = matrix.LRID(static_cast<int>(dofs[i]));
-          for (int j = 0; j < n; ++j)
-            {
-              const int local_column = matrix.LCID(static_cast<int>(dofs[j]));
-              const int *entry =
-                std::find(column + row_start[row], column + row_start[row + 1], local_column);
-              AssertThrow(entry != column + row_start[row + 1],
-                          ExcMessage("cell entry missing from the sparsity pattern"));
-              position[i * n + j] = entry - column;
-            }
-        }
+      {
+        const Epetra_CrsMatrix &matrix = system_matrix.trilinos_matrix();
+        for (int i = 0; i < n; ++i)
+          {
+            const int  row   = matrix.LRID(static_cast<int>(dofs[i]));
+            const int *begin = arrays.column + arrays.row_start[row];
+            const int *end   = arrays.column + arrays.row_start[row + 1];
+            for (int j = 0; j < n; ++j)
+              {
+                const int *entry = std::find(begin, end, matrix.LCID(static_cast<int>(dofs[j])));
+                AssertThrow(entry != end,
+                            ExcMessage("cell entry missing from the sparsity pattern"));
+                position[i * n + j] = entry - arrays.column;
+              }
+          }
+      }
     for (int k = 0; k < n * n; ++k)
-      value[position[k]] += (&scratch.matrix(0, 0))[k];
-    const Epetra_BlockMap &map = system_rhs.trilinos_vector().Map();
-    double                *rhs = system_rhs.trilinos_vector()[0];
+      arrays.value[position[k]] += (&scratch.matrix(0, 0))[k];
+    const Epetra_BlockMap &map = *arrays.rhs_map;
     for (int i = 0; i < n; ++i)
-      rhs[map.LinearMap() ? static_cast<int>(dofs[i]) - map.MinMyGID() :
-                            map.LID(static_cast<int>(dofs[i]))] += scratch.rhs(i);
+      arrays.rhs[map.LinearMap() ? static_cast<int>(dofs[i]) - map.MinMyGID() :
+                                   map.LID(static_cast<int>(dofs[i]))] += scratch.rhs(i);
   }
 
 

@@ -22,9 +22,12 @@
 #include <pfem/parameters.h>
 #include <pfem/rheology.h>
 
+#include <array>
 #include <functional>
-#include <optional>
 #include <memory>
+#include <optional>
+
+class Epetra_BlockMap;
 
 namespace PFEM
 {
@@ -178,11 +181,18 @@ namespace PFEM
                       std::vector<double>  &viscosity,
                       std::vector<double>  *strain_rate) const;
 
-    /// PSPG parameter tau_K of a cell (0 for Taylor-Hood).
+    /// The viscosity of the rheology for this velocity gradient and
+    /// pressure in cell cell_index; its effective strain rate too, if asked.
     double
-    stabilisation_parameter(
-      const typename DoFHandler<dim>::active_cell_iterator &cell,
-      const double mean_viscosity) const;
+    viscosity_at(const Tensor<2, dim> &velocity_gradient,
+                 const double          pressure,
+                 const unsigned int    cell_index,
+                 double               *strain_rate = nullptr) const;
+
+    /// PSPG parameter tau_K of a cell with longest edge h (0 for
+    /// Taylor-Hood).
+    double
+    stabilisation_parameter(const double h, const double mean_viscosity) const;
 
     /// The cell matrix and right-hand side of the cell fe_values is on.
     void
@@ -193,9 +203,9 @@ namespace PFEM
     /// parameters lag it (Flow solver/Lag stabilisation), else from this
     /// iterate.
     double
-    step_stabilisation_parameter(
-      const typename DoFHandler<dim>::active_cell_iterator &cell,
-      const double mean_viscosity);
+    step_stabilisation_parameter(const unsigned int cell_index,
+                                 const double       h,
+                                 const double       mean_viscosity);
 
     /// f + rho/dt v_n and p_n at the quadrature points.
     void
@@ -211,20 +221,65 @@ namespace PFEM
     add_gradient_terms(const double viscosity_weight,
                        const double stabilisation_weight);
 
+    /// P1-P1 on an affine simplex: what a cell's system needs besides the
+    /// iterate. Gradients are constant, so every term is a gradient times an
+    /// integral of at most two shape function values.
+    struct LinearCell
+    {
+      static constexpr unsigned int n = dim + 1; ///< vertices
+      std::array<types::global_dof_index, n *(dim + 1)> dofs;
+      bool                                            has_constrained_dof;
+      double                                          longest_edge;
+      std::array<Tensor<1, dim>, n>                   gradient;
+      double                                          mass[n][n];
+      double                                          mean[n];
+      double                                          previous_pressure_moment[n];
+      Tensor<1, dim>                                  force_moment[n];
+      Tensor<1, dim>                                  pspg_force_integral;
+    };
+
+    /// Fill linear_cells and linear_cell_JxW with FEValues: once per solve,
+    /// as they depend on the mesh, v_n, p_n and the step only.
+    void
+    compute_linear_cells();
+
+    /// The P1-P1 assembly of the later nonlinear iterations, from
+    /// linear_cells: no FEValues, no DoF lookup.
+    void
+    assemble_linear_cell(const unsigned int cell_index);
+
     /// All terms of a P1-P1 cell, from integrated weights.
     void
-    add_linear_element_terms(const double viscosity_integral,
-                             const double measure,
-                             const double tau);
+    add_linear_element_terms(const LinearCell &cell,
+                             const double      viscosity_integral,
+                             const double      measure,
+                             const double      tau);
 
     /// Terms with shape function values at quadrature point q: mass,
     /// divergence, PSPG inertia coupling, compressibility, right-hand side.
     void
     add_value_terms(const unsigned int q, const double dx, const double tau);
 
-    /// Add the cell matrix and right-hand side to the system.
+    /// The Epetra arrays of system_matrix and system_rhs, fetched once per
+    /// assembly.
+    struct SystemArrays
+    {
+      int                   *row_start;
+      int                   *column;
+      double                *value;
+      double                *rhs;
+      const Epetra_BlockMap *rhs_map;
+    };
+
+    SystemArrays
+    system_arrays();
+
+    /// Add the cell matrix and right-hand side (local DoFs in
+    /// scratch.dof_indices) to the system.
     void
-    add_cell_to_system(unsigned int cell_index);
+    add_cell_to_system(const unsigned int  cell_index,
+                       const bool          has_constrained_dof,
+                       const SystemArrays &arrays);
 
     /// Symmetric diagonal scaling of the system before the solve; with
     /// recompute_scaling false, the scaling of the last solve is applied.
@@ -280,6 +335,14 @@ namespace PFEM
     /// reused by the later ones (-1: not yet found). Cells with constrained
     /// DoFs go through the AffineConstraints path instead.
     std::vector<int> cell_entry_positions;
+
+    /// P1-P1 only: per cell, and JxW at [cell * n_q + q].
+    std::vector<LinearCell> linear_cells;
+    std::vector<double>     linear_cell_JxW;
+    /// Base function of each cell DoF, and the base functions' values at
+    /// the quadrature points, [q][a] (the same on every affine cell).
+    std::vector<unsigned int> dof_base_function;
+    FullMatrix<double>        linear_shape_values;
 
     /// Created once per setup; the update flags depend on the problem.
     std::unique_ptr<FEValues<dim>> fe_values;
