@@ -5,10 +5,14 @@
    particles, both solver variants, to --end-time.
 2. Koshizuka & Oka's dam break (prm/dam_break_koshizuka_*.prm) at h = 7.3
    and 3.65 mm to t = 0.3 s, against the peer code of issue 4.
+3. The column collapse at 1.5 mm: the first --column-steps steps of KCl
+   test 1 (overhead ratio) and, with --full-column, the whole mesh-study
+   column (one run, not repeated).
 All on one thread, with Output/Timing on; reads timing.csv, summary.csv and
 the peak resident memory (/usr/bin/time -v).
 
 Usage: contrib/benchmark.py [--build build] [--end-time 0.05] [--cases 39,77]
+                            [--repeat 3] [--column-steps 150] [--full-column]
 """
 import argparse
 import csv
@@ -66,9 +70,10 @@ def run_case(binary, n_across, end_time, workdir, variant=""):
 REPEAT = 3  # runs per case; the fastest is reported (set by --repeat)
 
 
-def run_scene(binary, scene, outdir, extra=""):
-    """Run scene (plus the entries in extra) with timing, REPEAT times;
-    summary and timing of the fastest run, the largest peak RSS."""
+def run_scene(binary, scene, outdir, extra="", repeat=None):
+    """Run scene (plus the entries in extra) with timing, repeat (default
+    REPEAT) times; summary and timing of the fastest run, the largest peak
+    RSS."""
     prm = outdir + ".prm"
     with open(prm, "w") as f:
         f.write(f"include {scene}\n"
@@ -78,7 +83,7 @@ def run_scene(binary, scene, outdir, extra=""):
     env = dict(os.environ, DEAL_II_NUM_THREADS="1", OMP_NUM_THREADS="1")
     cmd = ["/usr/bin/time", "-v", binary, prm]
     fastest, peak_rss_kb = None, 0
-    for _ in range(REPEAT):
+    for _ in range(repeat or REPEAT):
         result = subprocess.run(cmd, env=env, capture_output=True, text=True)
         if result.returncode != 0:
             sys.exit(f"benchmark run failed:\n{result.stdout}\n{result.stderr}")
@@ -120,6 +125,44 @@ def koshizuka_table(binary, workdir):
     return lines
 
 
+def column_table(binary, workdir, column_steps, full_column):
+    """Issue 4's column targets: the overhead ratio (step wall time over
+    linear-solve time) on the first steps of KCl test 1, and optionally the
+    whole mesh-study column at 1.5 mm against the 60 s target."""
+    lines = ["", "## Column collapse", "",
+             f"Flow formulation, 1.5 mm, one thread; KCl test 1: fastest of {REPEAT} runs, "
+             "the mesh-study column: one run. "
+             "Overhead ratio: wall time of the steps over the time of their linear solves "
+             "(target of issue 4: at most 1.5).", "",
+             "| scene | steps | nonlinear iterations | " + " | ".join(COLUMN_PHASES) +
+             " | total [s] | overhead ratio | peak RSS [MB] |",
+             "|" + "---|" * (len(COLUMN_PHASES) + 6)]
+    scenes = [("kcl_test01",
+               f"subsection Time stepping\n  set Maximum steps = {column_steps}\nend\n", REPEAT)]
+    if full_column:
+        scenes.append(("mesh_study_1p5mm", "", 1))
+    for name, extra, repeat in scenes:
+        scene = os.path.join(ROOT, "prm", "column_collapse", name + ".prm")
+        extra += "subsection Output\n  set VTU interval = 0\nend\n"
+        summary, timing, rss_kb = run_scene(binary, scene, os.path.join(workdir, name), extra,
+                                            repeat)
+        total = float(timing["total"])
+        ratio = total / float(timing["3c linear solve"])
+        lines.append(f"| {name}{'' if name != 'kcl_test01' else f' (first {column_steps} steps)'}"
+                     f" | {summary['steps']} | {summary['nonlinear_iterations']} | " +
+                     " | ".join(f"{float(timing.get(p, 0.)):.2f}" for p in COLUMN_PHASES) +
+                     f" | {total:.1f} | {ratio:.2f} | {rss_kb / 1024:.0f} |")
+        print(f"{name}: {total:.1f} s, overhead ratio {ratio:.2f}", flush=True)
+    lines += ["", "Phases in seconds. The whole mesh-study column (a_i = 10, t/tau_c = 4, "
+              "dt_max 1e-4 s) has the target of 60 s (issue 4)." if full_column else
+              "The whole mesh-study column: `--full-column` (about 10 minutes)."]
+    return lines
+
+
+COLUMN_PHASES = ["1 Delaunay + alpha shape", "2 triangulation rebuild", "3a DoF + sparsity setup",
+                 "3b assembly", "3c linear solve"]
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -130,6 +173,10 @@ def main():
     parser.add_argument("--output", default=os.path.join(ROOT, "doc", "benchmarks.md"))
     parser.add_argument("--repeat", type=int, default=REPEAT,
                         help="runs per case; the fastest is reported")
+    parser.add_argument("--column-steps", type=int, default=150,
+                        help="steps of the KCl test 1 column for the overhead ratio")
+    parser.add_argument("--full-column", action="store_true",
+                        help="also time the whole mesh-study column at 1.5 mm (one run)")
     args = parser.parse_args()
     globals()["REPEAT"] = args.repeat
 
@@ -139,6 +186,7 @@ def main():
     phases = None
     with tempfile.TemporaryDirectory() as workdir:
         koshizuka = koshizuka_table(binary, workdir)
+        column = column_table(binary, workdir, args.column_steps, args.full_column)
         for label, variant in VARIANTS.items():
             for n in cases:
                 h, summary, timing, rss_kb = run_case(binary, n, args.end_time, workdir,
@@ -189,6 +237,7 @@ def main():
               "`valgrind --tool=callgrind` gives repeatable instruction counts for such "
               "comparisons.", ""]
     lines += koshizuka
+    lines += column
     lines += ["", "Notes on what was tried, and the column collapse timings: "
               "`doc/benchmark_notes.md`.", ""]
     with open(args.output, "w") as f:

@@ -963,26 +963,27 @@ namespace PFEM
         system_rhs.scale(dof_scaling);
         return;
       }
-    Epetra_Vector     diagonal(matrix.RowMap());
+    // Serial: local row and column indices are the DoF indices.
+    const SystemArrays arrays = system_arrays();
+    const auto identity = [this](const Epetra_BlockMap &map) {
+      return map.LinearMap() && map.MinMyGID() == 0 &&
+             map.NumMyElements() == static_cast<int>(is_velocity_dof.size());
+    };
+    AssertThrow(identity(matrix.RowMap()) && identity(matrix.ColMap()),
+                ExcMessage("the system matrix is not serial"));
+    Epetra_Vector diagonal(matrix.RowMap());
     matrix.ExtractDiagonalCopy(diagonal);
 
     for (int row = 0; row < matrix.NumMyRows(); ++row)
       {
         double weight = std::abs(diagonal[row]);
-        if (!is_velocity_dof[matrix.GRID(row)])
-          {
-            int     n_entries;
-            double *entries;
-            int    *columns;
-            matrix.ExtractMyRowView(row, n_entries, entries, columns);
-            for (int k = 0; k < n_entries; ++k)
-              {
-                const int column = matrix.GCID(columns[k]);
-                const int j      = matrix.LRID(column);
-                if (is_velocity_dof[column] && diagonal[j] != 0.)
-                  weight += entries[k] * entries[k] / std::abs(diagonal[j]);
-              }
-          }
+        if (!is_velocity_dof[row])
+          for (int k = arrays.row_start[row]; k < arrays.row_start[row + 1]; ++k)
+            {
+              const int column = arrays.column[k];
+              if (is_velocity_dof[column] && diagonal[column] != 0.)
+                weight += arrays.value[k] * arrays.value[k] / std::abs(diagonal[column]);
+            }
         scaling[row] = weight > 0. ? 1. / std::sqrt(weight) : 1.;
       }
 
