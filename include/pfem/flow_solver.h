@@ -194,7 +194,8 @@ namespace PFEM
     double
     stabilisation_parameter(const double h, const double mean_viscosity) const;
 
-    /// The cell matrix and right-hand side of the cell fe_values is on.
+    /// The cell matrix and right-hand side of the cell fe_values is on, by
+    /// quadrature (Taylor-Hood; P1-P1 uses assemble_linear_cell()).
     void
     assemble_cell_system(
       const typename DoFHandler<dim>::active_cell_iterator &cell);
@@ -243,8 +244,8 @@ namespace PFEM
     void
     compute_linear_cells();
 
-    /// The P1-P1 assembly of the later nonlinear iterations, from
-    /// linear_cells: no FEValues, no DoF lookup.
+    /// The P1-P1 cell matrix and right-hand side from linear_cells and the
+    /// iterate: no FEValues, no DoF lookup.
     void
     assemble_linear_cell(const unsigned int cell_index);
 
