@@ -893,8 +893,16 @@ namespace PFEM
       matrix.StorageOptimized() &&
       matrix.ExtractCrsDataPointers(arrays.row_start, arrays.column, arrays.value) == 0;
     AssertThrow(contiguous, ExcMessage("the Epetra matrix is not in optimised storage"));
-    arrays.rhs     = system_rhs.trilinos_vector()[0];
-    arrays.rhs_map = &system_rhs.trilinos_vector().Map();
+    arrays.rhs = system_rhs.trilinos_vector()[0];
+    // Serial: the local index of every row, column and vector entry is its
+    // DoF index.
+    const auto identity = [this](const Epetra_BlockMap &map) {
+      return map.LinearMap() && map.MinMyGID() == 0 &&
+             map.NumMyElements() == static_cast<int>(dof_handler.n_dofs());
+    };
+    AssertThrow(identity(matrix.RowMap()) && identity(matrix.ColMap()) &&
+                  identity(system_rhs.trilinos_vector().Map()),
+                ExcMessage("the system is not serial"));
     return arrays;
   }
 
@@ -919,28 +927,23 @@ namespace PFEM
     const int n        = dofs.size();
     int      *position = &cell_entry_positions[std::size_t(cell_index) * n * n];
     if (position[0] < 0)
-      {
-        const Epetra_CrsMatrix &matrix = system_matrix.trilinos_matrix();
-        for (int i = 0; i < n; ++i)
-          {
-            const int  row   = matrix.LRID(static_cast<int>(dofs[i]));
-            const int *begin = arrays.column + arrays.row_start[row];
-            const int *end   = arrays.column + arrays.row_start[row + 1];
-            for (int j = 0; j < n; ++j)
-              {
-                const int *entry = std::find(begin, end, matrix.LCID(static_cast<int>(dofs[j])));
-                AssertThrow(entry != end,
-                            ExcMessage("cell entry missing from the sparsity pattern"));
-                position[i * n + j] = entry - arrays.column;
-              }
-          }
-      }
+      for (int i = 0; i < n; ++i)
+        {
+          // Serial, identity maps (system_arrays()): DoF index = local index.
+          const int *begin = arrays.column + arrays.row_start[dofs[i]];
+          const int *end   = arrays.column + arrays.row_start[dofs[i] + 1];
+          for (int j = 0; j < n; ++j)
+            {
+              const int *entry = std::find(begin, end, static_cast<int>(dofs[j]));
+              AssertThrow(entry != end,
+                          ExcMessage("cell entry missing from the sparsity pattern"));
+              position[i * n + j] = entry - arrays.column;
+            }
+        }
     for (int k = 0; k < n * n; ++k)
       arrays.value[position[k]] += (&scratch.matrix(0, 0))[k];
-    const Epetra_BlockMap &map = *arrays.rhs_map;
     for (int i = 0; i < n; ++i)
-      arrays.rhs[map.LinearMap() ? static_cast<int>(dofs[i]) - map.MinMyGID() :
-                                   map.LID(static_cast<int>(dofs[i]))] += scratch.rhs(i);
+      arrays.rhs[dofs[i]] += scratch.rhs(i);
   }
 
 
@@ -963,15 +966,8 @@ namespace PFEM
         system_rhs.scale(dof_scaling);
         return;
       }
-    // Serial: local row and column indices are the DoF indices.
-    const SystemArrays arrays = system_arrays();
-    const auto identity = [this](const Epetra_BlockMap &map) {
-      return map.LinearMap() && map.MinMyGID() == 0 &&
-             map.NumMyElements() == static_cast<int>(is_velocity_dof.size());
-    };
-    AssertThrow(identity(matrix.RowMap()) && identity(matrix.ColMap()),
-                ExcMessage("the system matrix is not serial"));
-    Epetra_Vector diagonal(matrix.RowMap());
+    const SystemArrays arrays = system_arrays(); // local index = DoF index
+    Epetra_Vector      diagonal(matrix.RowMap());
     matrix.ExtractDiagonalCopy(diagonal);
 
     for (int row = 0; row < matrix.NumMyRows(); ++row)
@@ -1205,6 +1201,35 @@ namespace PFEM
           }
         x            = apply_inverse(b);
         e.factorised = true;
+
+        // Without pivoting, the factorisation of a badly conditioned
+        // quasi-definite system can lose accuracy: check, and refine.
+        const auto inverse = [&](const double *r, double *dx) {
+          Eigen::Map<Eigen::VectorXd>(dx, n) =
+            apply_inverse(Eigen::Map<const Eigen::VectorXd>(r, n));
+        };
+        const Refinement refinement = refine_solution(n,
+                                                      row_start,
+                                                      column,
+                                                      value,
+                                                      b.data(),
+                                                      x.data(),
+                                                      inverse,
+                                                      parameters.direct_backward_error,
+                                                      parameters.max_refinement_steps);
+        if (refinement.backward_error > parameters.direct_backward_error)
+          {
+            std::ostringstream text;
+            text << parameters.direct_solver_package << ": backward error "
+                 << refinement.backward_error << " after " << refinement.steps
+                 << " refinement steps, above Flow solver/Direct "
+                 << "backward error = " << parameters.direct_backward_error
+                 << " (the system is too badly conditioned for a factorisation without "
+                    "pivoting: use Amesos_Klu or Eigen_SparseLU)";
+            throw NumericalFailure(text.str());
+          }
+        e.pattern_analyzed = true;
+        return refinement.steps;
       }
     else
       {

@@ -406,6 +406,17 @@ namespace PFEM
                         "every iteration. Measured on a 1.5 mm column: "
                         "BiCGSTAB takes 8-20 iterations, which costs as much "
                         "as a new factorisation (doc/benchmarks.md).");
+      prm.declare_entry("Direct backward error",
+                        "1e-12",
+                        Patterns::Double(0.),
+                        "LDLT packages (no pivoting): after each solve, the normwise "
+                        "backward error |b - A x| / (|A| |x| + |b|) must be at most "
+                        "this; iterative refinement with the factor brings it there, "
+                        "else the solve fails (a numerical failure).");
+      prm.declare_entry("Maximum refinement steps",
+                        "5",
+                        Patterns::Integer(0, 100),
+                        "Iterative refinement steps allowed per LDLT solve.");
       prm.declare_entry("Linear tolerance",
                         "1e-10",
                         Patterns::Double(0.),
@@ -578,6 +589,8 @@ namespace PFEM
     solver.direct_solver_package = prm.get("Direct solver package");
     solver.reuse_factorisation   = prm.get_bool("Reuse factorisation");
     solver.linear_tolerance      = prm.get_double("Linear tolerance");
+    solver.direct_backward_error = prm.get_double("Direct backward error");
+    solver.max_refinement_steps  = prm.get_integer("Maximum refinement steps");
     solver.max_linear_iterations = prm.get_integer("Maximum linear iterations");
     solver.ilu_fill              = prm.get_integer("ILU fill");
     prm.leave_subsection();
@@ -658,6 +671,8 @@ namespace PFEM
     require(time.courant_number > 0, "Time stepping/Courant number", time.courant_number, "must be > 0");
     require(solver.nonlinear_tolerance > 0, "Flow solver/Nonlinear tolerance", solver.nonlinear_tolerance, "must be > 0");
     require(solver.linear_tolerance > 0, "Flow solver/Linear tolerance", solver.linear_tolerance, "must be > 0");
+    require(solver.direct_backward_error > 0 && solver.direct_backward_error < 1,
+            "Flow solver/Direct backward error", solver.direct_backward_error, "must be in (0, 1)");
     require(solver.pspg_viscous_constant > 0, "Flow solver/PSPG viscous constant", solver.pspg_viscous_constant, "must be > 0");
 
     if (solver.linear_solver == LinearSolverKind::direct && solver.symmetric_package() &&

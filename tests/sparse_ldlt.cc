@@ -5,7 +5,9 @@
 // round-off. Variants: Dirichlet nodes (velocity rows reduced to the
 // diagonal, so the unknowns of a node no longer share one pattern), two
 // disconnected bodies, a new factorisation on the same pattern, fundamental
-// supernodes only, and a zero pivot, which must be reported.
+// supernodes only, and a zero pivot, which must be reported. Iterative
+// refinement (refine_solution) must repair a factor made inaccurate by a
+// small pivot, and report the backward error when it may not refine.
 
 #include <pfem/sparse_ldlt.h>
 
@@ -180,6 +182,44 @@ namespace
                                           std::size_t(A.n) * (A.n + 1) / 2)
                     << std::endl;
   }
+
+
+  /// Backward error of the plain solve and of the refined one for
+  /// [eps 1; 1 1] x = b: without pivoting the first pivot eps makes the
+  /// factor inaccurate by about 1e-16 / eps.
+  std::pair<Refinement, Refinement>
+  refined_small_pivot(const double eps)
+  {
+    Entries K;
+    K[{0, 0}] = eps;
+    K[{0, 1}] = K[{1, 0}] = K[{1, 1}] = 1.;
+    const CompressedRows A = compress(K);
+    SparseLDLT           solver;
+    solver.analyze(A.n, A.row_start.data(), A.column.data());
+    solver.factorize(A.value.data());
+    const std::vector<double> b = multiply(A, {1., 2.});
+    const auto inverse          = [&](const double *r, double *dx) { solver.solve(r, dx); };
+    std::vector<double> x(2);
+    solver.solve(b.data(), x.data());
+    const Refinement          none  = refine_solution(
+      A.n, A.row_start.data(), A.column.data(), A.value.data(), b.data(), x.data(), inverse, 1e-12, 0);
+    const Refinement refined = refine_solution(
+      A.n, A.row_start.data(), A.column.data(), A.value.data(), b.data(), x.data(), inverse, 1e-12, 5);
+    return {none, refined};
+  }
+
+  void
+  check_refinement()
+  {
+    const auto [plain, refined] = refined_small_pivot(1e-9);
+    dealii::deallog << "pivot 1e-9, no refinement step allowed: backward error above 1e-12 "
+                       "reported: "
+                    << PFEMTests::check(plain.backward_error > 1e-12) << std::endl;
+    dealii::deallog << "pivot 1e-9: refined to at most 1e-12 in 1 to 5 steps: "
+                    << PFEMTests::check(refined.backward_error <= 1e-12 && refined.steps >= 1 &&
+                                        refined.steps <= 5)
+                    << std::endl;
+  }
 } // namespace
 
 
@@ -213,4 +253,6 @@ main()
       reported = true;
     }
   dealii::deallog << "zero pivot reported: " << PFEMTests::check(reported) << std::endl;
+
+  check_refinement();
 }

@@ -27,7 +27,6 @@
 #include <memory>
 #include <optional>
 
-class Epetra_BlockMap;
 
 namespace PFEM
 {
@@ -59,7 +58,8 @@ namespace PFEM
   {
     bool         converged            = false;
     unsigned int nonlinear_iterations = 0;
-    unsigned int linear_iterations    = 0; ///< summed; 0 for direct solves
+    /// Summed GMRES, BiCGSTAB or refinement steps (0 for plain direct solves).
+    unsigned int linear_iterations    = 0;
     double       relative_change      = 0.; ///< of the last Picard update
     std::string  failure;                  ///< why it did not converge
   };
@@ -156,7 +156,9 @@ namespace PFEM
     struct EigenSolvers;
     std::unique_ptr<EigenSolvers> eigen;
     /// Returns the BiCGSTAB iterations if an earlier factor was reused
-    /// (reuse_factor and one exists), else 0.
+    /// (reuse_factor and one exists), else the refinement steps of an LDLT
+    /// solve (NumericalFailure if refinement does not reach Direct
+    /// backward error).
     unsigned int
     solve_with_eigen(const bool reuse_factor);
 
@@ -262,14 +264,13 @@ namespace PFEM
     add_value_terms(const unsigned int q, const double dx, const double tau);
 
     /// The Epetra arrays of system_matrix and system_rhs, fetched once per
-    /// assembly.
+    /// assembly. Serial: their local indices are the DoF indices (checked).
     struct SystemArrays
     {
-      int                   *row_start;
-      int                   *column;
-      double                *value;
-      double                *rhs;
-      const Epetra_BlockMap *rhs_map;
+      int    *row_start;
+      int    *column;
+      double *value;
+      double *rhs;
     };
 
     SystemArrays

@@ -153,6 +153,8 @@ namespace PFEM
       std::string      direct_solver_package;
       bool             reuse_factorisation; ///< LDL^T packages: see parameters.cc
       double           linear_tolerance;
+      double           direct_backward_error; ///< LDL^T packages: refined to this
+      unsigned int     max_refinement_steps;
       unsigned int     max_linear_iterations;
       unsigned int     ilu_fill;
     } solver;

@@ -1,6 +1,8 @@
 #ifndef pfem_sparse_ldlt_h
 #define pfem_sparse_ldlt_h
 
+#include <algorithm>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -75,6 +77,68 @@ namespace PFEM
     std::vector<double> front, block, update_values;
     std::vector<int>    pending_children;
   };
+
+
+  struct Refinement
+  {
+    unsigned int steps          = 0;
+    double       backward_error = 0.; ///< after the last step
+  };
+
+  /**
+   * Iterative refinement of x for A x = b (A in compressed rows, n rows),
+   * with an approximate inverse apply_inverse(r, dx): dx ~ A^-1 r. Steps
+   * x += A^-1 (b - A x) until the normwise backward error
+   * |b - A x| / (|A| |x| + |b|) (infinity norms) is at most `tolerance`, at
+   * most max_steps of them. A factorisation without pivoting is backward
+   * stable on a well-scaled quasi-definite matrix (backward error near
+   * 1e-16); this catches the cases where it is not.
+   */
+  template <typename Inverse>
+  Refinement
+  refine_solution(const int           n,
+                  const int          *row_start,
+                  const int          *column,
+                  const double       *value,
+                  const double       *b,
+                  double             *x,
+                  const Inverse      &apply_inverse,
+                  const double        tolerance,
+                  const unsigned int  max_steps)
+  {
+    double A_norm = 0., b_norm = 0.;
+    for (int r = 0; r < n; ++r)
+      {
+        double row_sum = 0.;
+        for (int k = row_start[r]; k < row_start[r + 1]; ++k)
+          row_sum += std::abs(value[k]);
+        A_norm = std::max(A_norm, row_sum);
+        b_norm = std::max(b_norm, std::abs(b[r]));
+      }
+
+    std::vector<double> residual(n), correction(n);
+    Refinement          result;
+    for (;; ++result.steps)
+      {
+        double residual_norm = 0., x_norm = 0.;
+        for (int r = 0; r < n; ++r)
+          {
+            double Ax = 0.;
+            for (int k = row_start[r]; k < row_start[r + 1]; ++k)
+              Ax += value[k] * x[column[k]];
+            residual[r]   = b[r] - Ax;
+            residual_norm = std::max(residual_norm, std::abs(residual[r]));
+            x_norm        = std::max(x_norm, std::abs(x[r]));
+          }
+        const double scale    = A_norm * x_norm + b_norm;
+        result.backward_error = scale > 0. ? residual_norm / scale : 0.;
+        if (!(result.backward_error > tolerance) || result.steps == max_steps)
+          return result;
+        apply_inverse(residual.data(), correction.data());
+        for (int r = 0; r < n; ++r)
+          x[r] += correction[r];
+      }
+  }
 } // namespace PFEM
 
 #endif
