@@ -6,6 +6,7 @@
 
 #include <deal.II/fe/fe_simplex_p.h>
 
+#include <deal.II/lac/affine_constraints.templates.h>
 #include <deal.II/lac/dynamic_sparsity_pattern.h>
 #include <deal.II/lac/solver_control.h>
 #include <deal.II/lac/trilinos_precondition.h>
@@ -85,6 +86,100 @@ namespace PFEM
     {
       return const_cast<Epetra_CrsMatrix &>(matrix.trilinos_matrix());
     }
+
+
+
+    /**
+     * The system matrix and right-hand side as AffineConstraints'
+     * distribute_local_to_global() template sees them, for the cells with
+     * constrained DoFs: its adds go straight into the Epetra arrays
+     * (Arrays: FlowSolver's SystemArrays), without Epetra's index maps.
+     */
+    template <typename Arrays>
+    class DirectMatrix
+    {
+    public:
+      using value_type = double;
+      using size_type  = types::global_dof_index;
+
+      DirectMatrix(const Arrays &arrays, const size_type size)
+        : arrays(arrays)
+        , size(size)
+      {}
+
+      virtual ~DirectMatrix() = default; // the template dynamic_casts it
+
+      size_type
+      m() const
+      {
+        return size;
+      }
+
+      size_type
+      n() const
+      {
+        return size;
+      }
+
+      void
+      add(const size_type row, const size_type column, const double value)
+      {
+        const int *entry = arrays.find(row, column);
+        AssertThrow(entry != nullptr, ExcMessage("entry missing from the sparsity pattern"));
+        arrays.value[entry - arrays.column] += value;
+      }
+
+      void
+      add(const size_type  row,
+          const size_type  n_columns,
+          const size_type *columns,
+          const double    *values,
+          const bool /*elide_zero_values*/,
+          const bool /*columns_are_sorted*/)
+      {
+        for (size_type k = 0; k < n_columns; ++k)
+          add(row, columns[k], values[k]);
+      }
+
+    private:
+      const Arrays   &arrays;
+      const size_type size;
+    };
+
+    class DirectVector
+    {
+    public:
+      using value_type = double;
+      using size_type  = types::global_dof_index;
+
+      DirectVector(double *values, const size_type size)
+        : values(values)
+        , length(size)
+      {}
+
+      size_type
+      size() const
+      {
+        return length;
+      }
+
+      double &
+      operator()(const size_type i)
+      {
+        return values[i];
+      }
+
+      void
+      add(const std::vector<size_type> &indices, const std::vector<double> &increments)
+      {
+        for (std::size_t k = 0; k < indices.size(); ++k)
+          values[indices[k]] += increments[k];
+      }
+
+    private:
+      double         *values;
+      const size_type length;
+    };
 
 
 
@@ -274,6 +369,7 @@ namespace PFEM
     dof_handler.reinit(triangulation);
     dof_handler.distribute_dofs(fe);
     lagged_stabilisation.assign(triangulation.n_active_cells(), 0.);
+    rows_sorted.reset();
     cell_entry_positions.assign(std::size_t(triangulation.n_active_cells()) *
                                   fe.n_dofs_per_cell() * fe.n_dofs_per_cell(),
                                 -1);
@@ -894,6 +990,15 @@ namespace PFEM
       matrix.ExtractCrsDataPointers(arrays.row_start, arrays.column, arrays.value) == 0;
     AssertThrow(contiguous, ExcMessage("the Epetra matrix is not in optimised storage"));
     arrays.rhs = system_rhs.trilinos_vector()[0];
+    if (!rows_sorted)
+      {
+        rows_sorted = true;
+        for (int r = 0; r < matrix.NumMyRows() && *rows_sorted; ++r)
+          for (int k = arrays.row_start[r] + 1; k < arrays.row_start[r + 1]; ++k)
+            if (arrays.column[k - 1] >= arrays.column[k])
+              rows_sorted = false;
+      }
+    arrays.sorted = *rows_sorted;
     // Serial: the local index of every row, column and vector entry is its
     // DoF index.
     const auto identity = [this](const Epetra_BlockMap &map) {
@@ -917,8 +1022,9 @@ namespace PFEM
     const std::vector<types::global_dof_index> &dofs = scratch.dof_indices;
     if (has_constrained_dof)
       {
-        constraints.distribute_local_to_global(
-          scratch.matrix, scratch.rhs, dofs, system_matrix, system_rhs);
+        DirectMatrix<SystemArrays> matrix(arrays, dof_handler.n_dofs());
+        DirectVector               rhs(arrays.rhs, dof_handler.n_dofs());
+        constraints.distribute_local_to_global(scratch.matrix, scratch.rhs, dofs, matrix, rhs);
         return;
       }
 
@@ -928,18 +1034,13 @@ namespace PFEM
     int      *position = &cell_entry_positions[std::size_t(cell_index) * n * n];
     if (position[0] < 0)
       for (int i = 0; i < n; ++i)
-        {
-          // Serial, identity maps (system_arrays()): DoF index = local index.
-          const int *begin = arrays.column + arrays.row_start[dofs[i]];
-          const int *end   = arrays.column + arrays.row_start[dofs[i] + 1];
-          for (int j = 0; j < n; ++j)
-            {
-              const int *entry = std::find(begin, end, static_cast<int>(dofs[j]));
-              AssertThrow(entry != end,
-                          ExcMessage("cell entry missing from the sparsity pattern"));
-              position[i * n + j] = entry - arrays.column;
-            }
-        }
+        for (int j = 0; j < n; ++j)
+          {
+            const int *entry = arrays.find(dofs[i], dofs[j]);
+            AssertThrow(entry != nullptr,
+                        ExcMessage("cell entry missing from the sparsity pattern"));
+            position[i * n + j] = entry - arrays.column;
+          }
     for (int k = 0; k < n * n; ++k)
       arrays.value[position[k]] += (&scratch.matrix(0, 0))[k];
     for (int i = 0; i < n; ++i)
@@ -957,35 +1058,36 @@ namespace PFEM
     // complement C + B diag(A)^-1 B^T, which is nonzero for Taylor-Hood too.
     // Without it KLU pivots off the diagonal and fills in badly (20-40x
     // slower) or loses accuracy, for mu = 1e9 or rho/dt = 1e6.
-    Epetra_CrsMatrix &matrix  = writable_epetra_matrix(system_matrix);
-    Epetra_Vector    &scaling = *dof_scaling.trilinos_vector()(0);
-    if (!recompute_scaling)
+    const SystemArrays arrays  = system_arrays(); // local index = DoF index
+    Epetra_Vector     &scaling = *dof_scaling.trilinos_vector()(0);
+    const int          n       = is_velocity_dof.size();
+    if (recompute_scaling)
       {
-        matrix.LeftScale(scaling);
-        matrix.RightScale(scaling);
-        system_rhs.scale(dof_scaling);
-        return;
-      }
-    const SystemArrays arrays = system_arrays(); // local index = DoF index
-    Epetra_Vector      diagonal(matrix.RowMap());
-    matrix.ExtractDiagonalCopy(diagonal);
+        std::vector<double> diagonal(n, 0.);
+        for (int row = 0; row < n; ++row)
+          if (const int *entry = arrays.find(row, row))
+            diagonal[row] = arrays.value[entry - arrays.column];
 
-    for (int row = 0; row < matrix.NumMyRows(); ++row)
-      {
-        double weight = std::abs(diagonal[row]);
-        if (!is_velocity_dof[row])
-          for (int k = arrays.row_start[row]; k < arrays.row_start[row + 1]; ++k)
-            {
-              const int column = arrays.column[k];
-              if (is_velocity_dof[column] && diagonal[column] != 0.)
-                weight += arrays.value[k] * arrays.value[k] / std::abs(diagonal[column]);
-            }
-        scaling[row] = weight > 0. ? 1. / std::sqrt(weight) : 1.;
+        for (int row = 0; row < n; ++row)
+          {
+            double weight = std::abs(diagonal[row]);
+            if (!is_velocity_dof[row])
+              for (int k = arrays.row_start[row]; k < arrays.row_start[row + 1]; ++k)
+                {
+                  const int column = arrays.column[k];
+                  if (is_velocity_dof[column] && diagonal[column] != 0.)
+                    weight += arrays.value[k] * arrays.value[k] / std::abs(diagonal[column]);
+                }
+            scaling[row] = weight > 0. ? 1. / std::sqrt(weight) : 1.;
+          }
       }
 
-    matrix.LeftScale(scaling);
-    matrix.RightScale(scaling);
-    system_rhs.scale(dof_scaling);
+    for (int row = 0; row < n; ++row)
+      {
+        for (int k = arrays.row_start[row]; k < arrays.row_start[row + 1]; ++k)
+          arrays.value[k] = arrays.value[k] * scaling[row] * scaling[arrays.column[k]];
+        arrays.rhs[row] *= scaling[row];
+      }
   }
 
 

@@ -22,6 +22,7 @@
 #include <pfem/parameters.h>
 #include <pfem/rheology.h>
 
+#include <algorithm>
 #include <array>
 #include <functional>
 #include <memory>
@@ -271,10 +272,23 @@ namespace PFEM
       int    *column;
       double *value;
       double *rhs;
+      bool    sorted; ///< columns ascending in each row
+
+      /// The entry (row, column) in `column`, or nullptr if not stored.
+      const int *
+      find(const int row, const int col) const
+      {
+        const int *begin = column + row_start[row], *end = column + row_start[row + 1];
+        const int *entry = sorted ? std::lower_bound(begin, end, col) : std::find(begin, end, col);
+        return entry != end && *entry == col ? entry : nullptr;
+      }
     };
 
     SystemArrays
     system_arrays();
+
+    /// Whether the rows of system_matrix are sorted (found once per mesh).
+    std::optional<bool> rows_sorted;
 
     /// Add the cell matrix and right-hand side (local DoFs in
     /// scratch.dof_indices) to the system.
