@@ -135,10 +135,24 @@ namespace PFEM
           const size_type *columns,
           const double    *values,
           const bool /*elide_zero_values*/,
-          const bool /*columns_are_sorted*/)
+          const bool columns_are_sorted)
       {
+        if (!(columns_are_sorted && arrays.sorted))
+          {
+            for (size_type k = 0; k < n_columns; ++k)
+              add(row, columns[k], values[k]);
+            return;
+          }
+        // Both sorted: each search starts where the last one ended.
+        const int *entry = arrays.column + arrays.row_start[row];
+        const int *end   = arrays.column + arrays.row_start[row + 1];
         for (size_type k = 0; k < n_columns; ++k)
-          add(row, columns[k], values[k]);
+          {
+            entry = std::lower_bound(entry, end, static_cast<int>(columns[k]));
+            AssertThrow(entry != end && *entry == static_cast<int>(columns[k]),
+                        ExcMessage("entry missing from the sparsity pattern"));
+            arrays.value[entry - arrays.column] += values[k];
+          }
       }
 
     private:
