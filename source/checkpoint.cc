@@ -10,7 +10,7 @@ namespace PFEM
 {
   namespace
   {
-    constexpr std::uint32_t checkpoint_version = 2;
+    constexpr std::uint32_t checkpoint_version = 3;
     const std::string       checkpoint_magic   = "pfem-checkpoint";
 
     template <typename T>
@@ -143,6 +143,8 @@ namespace PFEM
       field(state.last_time_step);
       field(state.time_series_bytes);
       field(state.vtu_records);
+      field(state.edge_particle_ids);
+      field(state.edge_velocities);
 
       field(particles.position);
       field(particles.velocity);

@@ -429,7 +429,8 @@ namespace PFEM
   void
   FlowSolver<dim>::set_previous_state(
     const std::vector<Tensor<1, dim>> &vertex_velocity,
-    const std::vector<double>         &vertex_pressure)
+    const std::vector<double>         &vertex_pressure,
+    const EdgeVelocity<dim>           &edge_velocity)
   {
     AssertDimension(vertex_velocity.size(),
                     dof_handler.get_triangulation().n_vertices());
@@ -454,9 +455,12 @@ namespace PFEM
             else
               {
                 // Quadratic velocity: one DoF per edge, after the vertices.
-                const auto edge = cell->line(index - cell->n_vertices());
-                value = 0.5 * (vertex_value(edge->vertex_index(0), component) +
-                               vertex_value(edge->vertex_index(1), component));
+                const auto         edge = cell->line(index - cell->n_vertices());
+                const unsigned int a = edge->vertex_index(0), b = edge->vertex_index(1);
+                Tensor<1, dim>     known;
+                value = (edge_velocity && edge_velocity(a, b, known)) ?
+                          known[component] :
+                          0.5 * (vertex_value(a, component) + vertex_value(b, component));
               }
             previous_values[scratch.dof_indices[i]] = value;
           }
@@ -465,6 +469,37 @@ namespace PFEM
     current_values    = previous_values;
     previous_solution = previous_values;
     solution          = previous_values;
+  }
+
+
+
+  template <int dim>
+  std::vector<std::pair<std::array<unsigned int, 2>, Tensor<1, dim>>>
+  FlowSolver<dim>::edge_velocities() const
+  {
+    std::vector<std::pair<std::array<unsigned int, 2>, Tensor<1, dim>>> edges;
+    if (parameters.discretisation != Discretisation::taylor_hood)
+      return edges;
+    std::vector<types::global_dof_index> dof_indices(fe.n_dofs_per_cell());
+    std::vector<bool> done(dof_handler.get_triangulation().n_raw_lines(), false);
+    for (const auto &cell : dof_handler.active_cell_iterators())
+      {
+        cell->get_dof_indices(dof_indices);
+        for (const unsigned int l : cell->line_indices())
+          {
+            const auto line = cell->line(l);
+            if (done[line->index()])
+              continue;
+            done[line->index()] = true;
+            Tensor<1, dim> velocity;
+            for (unsigned int c = 0; c < dim; ++c)
+              velocity[c] = current_values[dof_indices[fe.component_to_system_index(
+                c, cell->n_vertices() + l)]];
+            edges.push_back(
+              {std::array<unsigned int, 2>{{line->vertex_index(0), line->vertex_index(1)}}, velocity});
+          }
+      }
+    return edges;
   }
 
 

@@ -327,6 +327,15 @@ namespace PFEM
                         Patterns::Selection("P1-P1 PSPG|Taylor-Hood"),
                         "Velocity-pressure elements: equal-order linear with "
                         "PSPG stabilisation, or P2-P1 Taylor-Hood.");
+      prm.declare_entry("Taylor-Hood edge velocity",
+                        "carried",
+                        Patterns::Selection("interpolated|carried"),
+                        "v_n at the edge midpoints of a Taylor-Hood mesh. "
+                        "carried: the last step's solution there if the same "
+                        "two particles shared an edge in the last mesh, else "
+                        "the mean of the two. interpolated: always the mean "
+                        "(drops the quadratic part of v_n at every remesh, "
+                        "which makes granular columns unstable).");
       prm.declare_entry("PSPG viscous constant",
                         "4",
                         Patterns::Double(0.),
@@ -575,6 +584,7 @@ namespace PFEM
     solver.discretisation = (prm.get("Discretisation") == "Taylor-Hood") ?
                               Discretisation::taylor_hood :
                               Discretisation::p1p1_pspg;
+    solver.carry_edge_velocities = prm.get("Taylor-Hood edge velocity") == "carried";
     solver.pspg_viscous_constant    = prm.get_double("PSPG viscous constant");
     solver.pspg_inertia_constant    = prm.get_double("PSPG inertia constant");
     solver.pspg_inertia_residual    = prm.get_bool("PSPG inertia residual");

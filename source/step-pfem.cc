@@ -36,6 +36,7 @@
 #include <iomanip>
 #include <iostream>
 #include <limits>
+#include <map>
 
 #include <unistd.h>
 
@@ -106,6 +107,9 @@ namespace PFEM
     solve_flow(const double dt);
     bool
     would_invert(const double dt) const;
+    /// The ids of the particles at two mesh vertices, smaller first.
+    std::pair<unsigned int, unsigned int>
+    particle_pair(const unsigned int vertex_a, const unsigned int vertex_b) const;
     double
     stable_time_step() const;
     void
@@ -171,6 +175,13 @@ namespace PFEM
     // Solution of the last step at the mesh vertices.
     std::vector<Tensor<1, dim>> vertex_velocity;
     std::vector<double>         vertex_pressure;
+
+    // Taylor-Hood with carried edge velocities: the velocity at the middle
+    // of each edge of the last accepted step, by the ids of its two end
+    // particles (smaller first); and that of the step being tried.
+    using ParticlePair = std::pair<unsigned int, unsigned int>;
+    std::map<ParticlePair, Tensor<1, dim>> edge_velocity;
+    std::map<ParticlePair, Tensor<1, dim>> trial_edge_velocity;
 
     double       time          = 0.;
     double       dt            = 0.;
@@ -301,7 +312,16 @@ namespace PFEM
           vertex_velocity[v] = particles.velocity[mesh.particle_of_vertex[v]];
           vertex_pressure[v] = particles.pressure[mesh.particle_of_vertex[v]];
         }
-      flow_solver.set_previous_state(vertex_velocity, vertex_pressure);
+      EdgeVelocity<dim> known_edge_velocity;
+      if (parameters.solver.carry_edge_velocities)
+        known_edge_velocity = [this](const unsigned int a, const unsigned int b, Tensor<1, dim> &v) {
+          const auto entry = edge_velocity.find(particle_pair(a, b));
+          if (entry == edge_velocity.end())
+            return false;
+          v = entry->second;
+          return true;
+        };
+      flow_solver.set_previous_state(vertex_velocity, vertex_pressure, known_edge_velocity);
       if (rheology->uses_accumulated_strain())
         {
           std::vector<double> vertex_strain(n_vertices);
@@ -313,8 +333,23 @@ namespace PFEM
 
     const FlowSolveReport report = flow_solver.solve();
     if (report.converged)
-      flow_solver.extract_vertex_values(vertex_velocity, vertex_pressure);
+      {
+        flow_solver.extract_vertex_values(vertex_velocity, vertex_pressure);
+        trial_edge_velocity.clear();
+        if (parameters.solver.carry_edge_velocities)
+          for (const auto &[vertices, velocity] : flow_solver.edge_velocities())
+            trial_edge_velocity[particle_pair(vertices[0], vertices[1])] = velocity;
+      }
     return report;
+  }
+
+
+  std::pair<unsigned int, unsigned int>
+  PFEMProblem::particle_pair(const unsigned int vertex_a, const unsigned int vertex_b) const
+  {
+    const unsigned int a = particles.id[mesh.particle_of_vertex[vertex_a]];
+    const unsigned int b = particles.id[mesh.particle_of_vertex[vertex_b]];
+    return std::minmax(a, b);
   }
 
 
@@ -753,6 +788,12 @@ namespace PFEM
     state.last_time_step    = last_time_step;
     state.time_series_bytes = time_series.size();
     state.vtu_records       = vtu_records;
+    for (const auto &[ids, velocity] : edge_velocity)
+      {
+        state.edge_particle_ids.insert(state.edge_particle_ids.end(), {ids.first, ids.second});
+        for (unsigned int c = 0; c < dim; ++c)
+          state.edge_velocities.push_back(velocity[c]);
+      }
     PFEM::save_checkpoint(parameters.output.directory + "/checkpoint.bin", state, particles);
   }
 
@@ -772,6 +813,19 @@ namespace PFEM
     last_time_step                  = state.last_time_step;
     time_series_bytes_at_checkpoint = state.time_series_bytes;
     vtu_records                     = state.vtu_records;
+    edge_velocity.clear();
+    const std::size_t n_edges = state.edge_particle_ids.size() / 2;
+    if (state.edge_particle_ids.size() != 2 * n_edges ||
+        state.edge_velocities.size() != dim * n_edges)
+      throw InputError("--restart: corrupt checkpoint (edge velocities)");
+    for (std::size_t e = 0; e < n_edges; ++e)
+      {
+        Tensor<1, dim> velocity;
+        for (unsigned int c = 0; c < dim; ++c)
+          velocity[c] = state.edge_velocities[dim * e + c];
+        edge_velocity[{state.edge_particle_ids[2 * e], state.edge_particle_ids[2 * e + 1]}] =
+          velocity;
+      }
   }
 
 
@@ -1006,6 +1060,7 @@ namespace PFEM
         if (rheology->uses_accumulated_strain())
           accumulate_strain(dt);
         move_particles(dt);
+        edge_velocity.swap(trial_edge_velocity);
         time += dt;
         ++step;
 

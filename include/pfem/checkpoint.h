@@ -30,6 +30,12 @@ namespace PFEM
 
     /// The ParaView records (time, file name) written so far.
     std::vector<std::pair<double, std::string>> vtu_records;
+
+    /// Taylor-Hood with carried edge velocities: the ids of the two end
+    /// particles of each edge of the last step (two per edge), and the
+    /// velocity at its middle (dim per edge).
+    std::vector<unsigned int> edge_particle_ids;
+    std::vector<double>       edge_velocities;
   };
 
   /// Write the state and the particles to `filename` (binary, exact; via a

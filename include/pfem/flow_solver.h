@@ -74,6 +74,12 @@ namespace PFEM
    * sparsity pattern; set_previous_state() gives v_n, p_n (and the initial
    * Picard guess); solve() runs the nonlinear iteration.
    */
+  /// Looks up a known velocity for the edge between two vertices: returns
+  /// false if there is none.
+  template <int dim>
+  using EdgeVelocity =
+    std::function<bool(unsigned int vertex_a, unsigned int vertex_b, Tensor<1, dim> &value)>;
+
   template <int dim>
   class FlowSolver
   {
@@ -96,12 +102,14 @@ namespace PFEM
 
     /**
      * Set v_n and p_n from values at the mesh vertices (indexed as the
-     * triangulation's vertices). Taylor-Hood edge values are the mean of the
-     * two end vertices. Also the initial guess of the Picard iteration.
+     * triangulation's vertices). A Taylor-Hood edge takes the value that
+     * edge_velocity gives for its two end vertices, if it gives one, else
+     * the mean of the two. Also the initial guess of the Picard iteration.
      */
     void
     set_previous_state(const std::vector<Tensor<1, dim>> &vertex_velocity,
-                       const std::vector<double>         &vertex_pressure);
+                       const std::vector<double>         &vertex_pressure,
+                       const EdgeVelocity<dim>           &edge_velocity = {});
 
     /// Accumulated shear strain at the vertices (only for laws that read
     /// it); each cell uses the mean of its vertices. Call after setup().
@@ -115,6 +123,11 @@ namespace PFEM
     void
     extract_vertex_values(std::vector<Tensor<1, dim>> &vertex_velocity,
                           std::vector<double>         &vertex_pressure) const;
+
+    /// Taylor-Hood: the velocity of the solution at the middle of every
+    /// edge, with the edge's two end vertices. Empty for P1-P1.
+    std::vector<std::pair<std::array<unsigned int, 2>, Tensor<1, dim>>>
+    edge_velocities() const;
 
     /// Per active cell: mean effective strain rate, viscosity and friction
     /// coefficient of the last iterate (for output and for the particle

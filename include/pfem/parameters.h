@@ -141,6 +141,7 @@ namespace PFEM
       }
 
       Discretisation   discretisation;
+      bool             carry_edge_velocities; ///< Taylor-Hood v_n at edges
       double           pspg_viscous_constant;
       double           pspg_inertia_constant;
       bool             pspg_inertia_residual; ///< rho/dt (v - v_n) in R
