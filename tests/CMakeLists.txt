@@ -62,6 +62,13 @@ add_test(NAME step_pfem_run_control
           ${CMAKE_CURRENT_SOURCE_DIR}/dam_break_short.prm
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control)
 file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control)
+# The same with Taylor-Hood, whose carried edge velocities are in the
+# checkpoint.
+add_test(NAME step_pfem_run_control_taylor_hood
+  COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/run_control.sh $<TARGET_FILE:step-pfem>
+          ${CMAKE_CURRENT_SOURCE_DIR}/column_taylor_hood.prm
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control_taylor_hood)
+file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control_taylor_hood)
 
 # An output directory that cannot be created: one line naming the entry.
 pfem_expect_failure(step_pfem_unwritable_output "Output/Directory: cannot create '/proc/pfem_test'"
