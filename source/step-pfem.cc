@@ -314,13 +314,14 @@ namespace PFEM
         }
       EdgeVelocity<dim> known_edge_velocity;
       if (parameters.solver.carry_edge_velocities)
-        known_edge_velocity = [this](const unsigned int a, const unsigned int b, Tensor<1, dim> &v) {
-          const auto entry = edge_velocity.find(particle_pair(a, b));
-          if (entry == edge_velocity.end())
-            return false;
-          v = entry->second;
-          return true;
-        };
+        known_edge_velocity =
+          [this](const unsigned int a, const unsigned int b, Tensor<1, dim> &v) {
+            const auto entry = edge_velocity.find(particle_pair(a, b));
+            if (entry == edge_velocity.end())
+              return false;
+            v = entry->second;
+            return true;
+          };
       flow_solver.set_previous_state(vertex_velocity, vertex_pressure, known_edge_velocity);
       if (rheology->uses_accumulated_strain())
         {

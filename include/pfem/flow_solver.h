@@ -65,6 +65,12 @@ namespace PFEM
     std::string  failure;                  ///< why it did not converge
   };
 
+  /// Looks up a known velocity for the edge between two vertices: returns
+  /// false if there is none.
+  template <int dim>
+  using EdgeVelocity =
+    std::function<bool(unsigned int vertex_a, unsigned int vertex_b, Tensor<1, dim> &value)>;
+
   /**
    * Velocity-pressure solver on a simplex mesh. Discretisation: stabilised
    * P1-P1 (PSPG) or Taylor-Hood P2-P1, chosen in the parameters. Picard
@@ -74,12 +80,6 @@ namespace PFEM
    * sparsity pattern; set_previous_state() gives v_n, p_n (and the initial
    * Picard guess); solve() runs the nonlinear iteration.
    */
-  /// Looks up a known velocity for the edge between two vertices: returns
-  /// false if there is none.
-  template <int dim>
-  using EdgeVelocity =
-    std::function<bool(unsigned int vertex_a, unsigned int vertex_b, Tensor<1, dim> &value)>;
-
   template <int dim>
   class FlowSolver
   {
