@@ -107,6 +107,8 @@ namespace PFEM
     solve_flow(const double dt);
     bool
     would_invert(const double dt) const;
+    void
+    remember_edge_velocities();
     /// The ids of the particles at two mesh vertices, smaller first.
     std::pair<unsigned int, unsigned int>
     particle_pair(const unsigned int vertex_a, const unsigned int vertex_b) const;
@@ -178,10 +180,8 @@ namespace PFEM
 
     // Taylor-Hood with carried edge velocities: the velocity at the middle
     // of each edge of the last accepted step, by the ids of its two end
-    // particles (smaller first); and that of the step being tried.
-    using ParticlePair = std::pair<unsigned int, unsigned int>;
-    std::map<ParticlePair, Tensor<1, dim>> edge_velocity;
-    std::map<ParticlePair, Tensor<1, dim>> trial_edge_velocity;
+    // particles (smaller first).
+    std::map<std::pair<unsigned int, unsigned int>, Tensor<1, dim>> edge_velocity;
 
     double       time          = 0.;
     double       dt            = 0.;
@@ -334,14 +334,20 @@ namespace PFEM
 
     const FlowSolveReport report = flow_solver.solve();
     if (report.converged)
-      {
-        flow_solver.extract_vertex_values(vertex_velocity, vertex_pressure);
-        trial_edge_velocity.clear();
-        if (parameters.solver.carry_edge_velocities)
-          for (const auto &[vertices, velocity] : flow_solver.edge_velocities())
-            trial_edge_velocity[particle_pair(vertices[0], vertices[1])] = velocity;
-      }
+      flow_solver.extract_vertex_values(vertex_velocity, vertex_pressure);
     return report;
+  }
+
+
+  // The accepted step's mid-edge velocities, for the next step's v_n (the
+  // mesh and the particle indices are still those of the solve).
+  void
+  PFEMProblem::remember_edge_velocities()
+  {
+    edge_velocity.clear();
+    if (parameters.solver.carry_edge_velocities)
+      for (const auto &[vertices, velocity] : flow_solver.edge_velocities())
+        edge_velocity[particle_pair(vertices[0], vertices[1])] = velocity;
   }
 
 
@@ -1060,8 +1066,8 @@ namespace PFEM
         last_time_step = dt;
         if (rheology->uses_accumulated_strain())
           accumulate_strain(dt);
+        remember_edge_velocities();
         move_particles(dt);
-        edge_velocity.swap(trial_edge_velocity);
         time += dt;
         ++step;
 
