@@ -125,35 +125,48 @@ def koshizuka_table(binary, workdir):
     return lines
 
 
-def column_table(binary, workdir, column_steps, full_column):
+def column_table(binary, workdir, column_steps, full_column, remesh_displacements):
     """Issue 4's column targets: the overhead ratio (step wall time over
     linear-solve time) on the first steps of KCl test 1, and optionally the
-    whole mesh-study column at 1.5 mm against the 60 s target."""
+    whole mesh-study column at 1.5 mm against the 60 s target. Each case runs
+    with a remesh every step, then with each of remesh_displacements (the
+    mesh kept until a particle has moved that fraction of h)."""
     lines = ["", "## Column collapse", "",
              f"Flow formulation, 1.5 mm, one thread; KCl test 1: fastest of {REPEAT} runs, "
              "the mesh-study column: one run. "
              "Overhead ratio: wall time of the steps over the time of their linear solves "
              "(target of issue 4: at most 1.5).", "",
-             "| scene | steps | nonlinear iterations | " + " | ".join(COLUMN_PHASES) +
+             "| scene | remesh displacement | steps | remeshes | nonlinear iterations | "
+             "l_inf [mm] | h_inf [mm] | " + " | ".join(COLUMN_PHASES) +
              " | total [s] | overhead ratio | peak RSS [MB] |",
-             "|" + "---|" * (len(COLUMN_PHASES) + 6)]
+             "|" + "---|" * (len(COLUMN_PHASES) + 10)]
     scenes = [("kcl_test01",
                f"subsection Time stepping\n  set Maximum steps = {column_steps}\nend\n", REPEAT)]
     if full_column:
         scenes.append(("mesh_study_1p5mm", "", 1))
     for name, extra, repeat in scenes:
-        scene = os.path.join(ROOT, "prm", "column_collapse", name + ".prm")
-        extra += "subsection Output\n  set VTU interval = 0\nend\n"
-        summary, timing, rss_kb = run_scene(binary, scene, os.path.join(workdir, name), extra,
-                                            repeat)
-        total = float(timing["total"])
-        ratio = total / float(timing["3c linear solve"])
-        lines.append(f"| {name}{'' if name != 'kcl_test01' else f' (first {column_steps} steps)'}"
-                     f" | {summary['steps']} | {summary['nonlinear_iterations']} | " +
-                     " | ".join(f"{float(timing.get(p, 0.)):.2f}" for p in COLUMN_PHASES) +
-                     f" | {total:.1f} | {ratio:.2f} | {rss_kb / 1024:.0f} |")
-        print(f"{name}: {total:.1f} s, overhead ratio {ratio:.2f}", flush=True)
-    lines += ["", "Phases in seconds. The whole mesh-study column (a_i = 10, t/tau_c = 4, "
+        for f in [0.] + remesh_displacements:
+            scene = os.path.join(ROOT, "prm", "column_collapse", name + ".prm")
+            more = extra + "subsection Output\n  set VTU interval = 0\nend\n" + \
+                f"subsection Remeshing\n  set Remesh displacement = {f:g}\nend\n"
+            outdir = os.path.join(workdir, f"{name}_{f:g}")
+            summary, timing, rss_kb = run_scene(binary, scene, outdir, more, repeat)
+            with open(os.path.join(outdir, "time_series.csv")) as series:
+                remeshes = sum(int(float(r["remeshed"])) for r in csv.DictReader(series))
+            total = float(timing["total"])
+            ratio = total / float(timing["3c linear solve"])
+            lines.append(
+                f"| {name}{'' if name != 'kcl_test01' else f' (first {column_steps} steps)'}"
+                f" | {f:g} | {summary['steps']} | {remeshes} | {summary['nonlinear_iterations']}"
+                f" | {1e3 * float(summary['l_inf_m']):.1f} | {1e3 * float(summary['h_inf_m']):.1f}"
+                " | " + " | ".join(f"{float(timing.get(p, 0.)):.2f}" for p in COLUMN_PHASES) +
+                f" | {total:.1f} | {ratio:.2f} | {rss_kb / 1024:.0f} |")
+            print(f"{name}, remesh displacement {f:g}: {total:.1f} s, overhead ratio {ratio:.2f}",
+                  flush=True)
+    lines += ["", "Remeshes: steps that ended with a new mesh (Delaunay, alpha shape, DoFs); "
+              "with a remesh displacement f > 0 the other steps move the last mesh with the "
+              "particles (`Remeshing/Remesh displacement`).",
+              "", "Phases in seconds. The whole mesh-study column (a_i = 10, t/tau_c = 4, "
               "dt_max 1e-4 s) has the target of 60 s (issue 4)." if full_column else
               "The whole mesh-study column: `--full-column` (about 10 minutes)."]
     return lines
@@ -177,6 +190,9 @@ def main():
                         help="steps of the KCl test 1 column for the overhead ratio")
     parser.add_argument("--full-column", action="store_true",
                         help="also time the whole mesh-study column at 1.5 mm (one run)")
+    parser.add_argument("--remesh-displacements", default="0.25",
+                        help="column cases also run with these Remeshing/Remesh displacement "
+                             "values (comma-separated; empty: none)")
     args = parser.parse_args()
     globals()["REPEAT"] = args.repeat
 
@@ -186,7 +202,8 @@ def main():
     phases = None
     with tempfile.TemporaryDirectory() as workdir:
         koshizuka = koshizuka_table(binary, workdir)
-        column = column_table(binary, workdir, args.column_steps, args.full_column)
+        column = column_table(binary, workdir, args.column_steps, args.full_column,
+                              [float(f) for f in args.remesh_displacements.split(",") if f])
         for label, variant in VARIANTS.items():
             for n in cases:
                 h, summary, timing, rss_kb = run_case(binary, n, args.end_time, workdir,
@@ -205,7 +222,10 @@ def main():
              f"simulated to t = {args.end_time} s, ParaView output every 10 steps.",
              f"Machine: {machine()}.", "",
              "Command: `contrib/benchmark.py" +
-             (f" --end-time {args.end_time}" if args.end_time != 0.05 else "") + "`", "",
+             (f" --end-time {args.end_time}" if args.end_time != 0.05 else "") +
+             (" --full-column" if args.full_column else "") +
+             (f" --remesh-displacements {args.remesh_displacements}"
+              if args.remesh_displacements != "0.25" else "") + "`", "",
              f"Milliseconds per time step (mean over the run), by phase, of the fastest of "
              f"{REPEAT} runs of each case:", ""]
     header = ["solver", "a/h", "h [mm]", "material particles", "mesh nodes", "cells",

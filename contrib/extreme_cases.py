@@ -62,6 +62,10 @@ CASES = [
      SMALL_COLUMN + ["Remeshing/Particle spacing=2e-4", "Time stepping/Maximum steps=50"]),
     ("spacing_5mm_small", "h = 5 mm on the 10 mm x 10 mm column (2 x 2 particles)",
      SMALL_COLUMN),
+    ("kept_mesh_0.5", "mesh kept until a particle has moved h/2 (Remesh displacement 0.5)",
+     ["Remeshing/Remesh displacement=0.5"]),
+    ("kept_mesh_0.5_dt_1e-3", "Remesh displacement 0.5 with dt_max = 1e-3 s",
+     ["Remeshing/Remesh displacement=0.5", "Time stepping/Maximum time step=1e-3"]),
     ("gravity_off", "g = 0 (end time 0.345 s, as t/tau_c = 4 with gravity)",
      ["Material/Gravity=0", "Scene/Normalised end time=0", "Time stepping/End time=0.345"]),
 ]

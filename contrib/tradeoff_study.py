@@ -48,6 +48,7 @@ def knobs(spacings, quick):
         ("nonlinear_solver", "Flow solver/Nonlinear solver", ["Picard", "Anderson"], "Anderson"),
         ("eps_min", "Material/Viscosity regularisation/Minimum strain rate",
          ["1e-4", "1e-3", "1e-2"], "1e-3"),
+        ("remesh", "Remeshing/Remesh displacement", ["0", "0.1", "0.25", "0.5"], "0"),
     ]
     if quick:
         all_knobs = [k for k in all_knobs if k[0] not in ("discretisation", "eps_min")]
@@ -77,8 +78,14 @@ def grid(all_knobs, full):
     return points, finest
 
 
+# Knobs added after the first studies: at these values they are left out of
+# the run labels, so that the runs made before them are still found.
+UNLABELLED_DEFAULTS = {"remesh": "0"}
+
+
 def label(point):
-    return "_".join("%s-%s" % (k, str(v).replace(" ", "")) for k, v in sorted(point.items()))
+    return "_".join("%s-%s" % (k, str(v).replace(" ", "")) for k, v in sorted(point.items())
+                    if UNLABELLED_DEFAULTS.get(k) != v)
 
 
 def profile_difference(run, reference):

@@ -10,7 +10,7 @@ namespace PFEM
 {
   namespace
   {
-    constexpr std::uint32_t checkpoint_version = 3;
+    constexpr std::uint32_t checkpoint_version = 4;
     const std::string       checkpoint_magic   = "pfem-checkpoint";
 
     template <typename T>
@@ -139,12 +139,14 @@ namespace PFEM
       field(state.total_picard);
       field(state.inserted);
       field(state.removed);
+      field(state.remeshes);
       field(state.initial_area);
       field(state.last_time_step);
       field(state.time_series_bytes);
       field(state.vtu_records);
       field(state.edge_particle_ids);
       field(state.edge_velocities);
+      field(state.position_at_remesh);
 
       field(particles.position);
       field(particles.velocity);

@@ -363,22 +363,60 @@ namespace PFEM
 
   template <int dim>
   void
-  FlowSolver<dim>::setup(const Triangulation<dim> &triangulation,
-                         const FlowProblem<dim>   &flow_problem)
+  FlowSolver<dim>::set_problem(const FlowProblem<dim> &flow_problem)
   {
     problem = flow_problem;
     if (eigen)
-      eigen->pattern_analyzed = eigen->factorised = false;
+      eigen->factorised = false;
 
     const bool transient = problem.time_step > 0.;
     inertia_coefficient  = transient ? problem.density / problem.time_step : 0.;
     compressibility_coefficient =
       transient ? 1. / (problem.bulk_modulus * problem.time_step) : 0.;
 
+    // A new FEValues: an old one could take a moved cell for the unmoved
+    // one it saw last and keep its stale mapping data.
     UpdateFlags flags = update_values | update_gradients | update_JxW_values;
     if (problem.body_force != nullptr)
       flags |= update_quadrature_points;
     fe_values = std::make_unique<FEValues<dim>>(mapping, fe, quadrature, flags);
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::make_constraints()
+  {
+    constraints.clear();
+    if (problem.make_constraints)
+      problem.make_constraints(dof_handler, constraints);
+    constraints.close();
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::reuse_mesh(const FlowProblem<dim> &flow_problem)
+  {
+    const auto n_constrained = constraints.n_constraints();
+    set_problem(flow_problem);
+    make_constraints();
+    AssertThrow(constraints.n_constraints() == n_constrained,
+                ExcMessage("reuse_mesh(): the constrained DoFs changed; call setup()"));
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::setup(const Triangulation<dim> &triangulation,
+                         const FlowProblem<dim>   &flow_problem)
+  {
+    set_problem(flow_problem);
+    if (eigen)
+      eigen->pattern_analyzed = false;
 
     dof_handler.reinit(triangulation);
     dof_handler.distribute_dofs(fe);
@@ -401,10 +439,7 @@ namespace PFEM
             is_velocity_dof[scratch.dof_indices[i]] = true;
       }
 
-    constraints.clear();
-    if (problem.make_constraints)
-      problem.make_constraints(dof_handler, constraints);
-    constraints.close();
+    make_constraints();
 
     DynamicSparsityPattern sparsity(dof_handler.n_dofs());
     DoFTools::make_sparsity_pattern(dof_handler,

@@ -278,6 +278,17 @@ namespace PFEM
                         "material-wall edge is on the boundary: it spans the "
                         "dry wall above or ahead of a contact line and would "
                         "otherwise pull the free surface up the wall.");
+      prm.declare_entry("Remesh displacement",
+                        "0",
+                        Patterns::Double(0., 0.5),
+                        "Remesh (Delaunay, alpha shape, particle insertion and "
+                        "removal, new DoFs) only once a particle has moved "
+                        "this fraction of the particle spacing since the last "
+                        "remesh. In between, the mesh moves with the particles "
+                        "and keeps its DoFs, sparsity pattern and symbolic "
+                        "factorisation. 0: remesh every step, as the "
+                        "publication does. Trades accuracy for speed: see "
+                        "doc/results.md.");
     }
     prm.leave_subsection();
 
@@ -566,6 +577,7 @@ namespace PFEM
     remeshing.removal_distance = prm.get_double("Removal distance");
     remeshing.insertion_radius = prm.get_double("Insertion radius");
     remeshing.drop_dry_wall_triangles = prm.get_bool("Drop dry wall triangles");
+    remeshing.remesh_displacement     = prm.get_double("Remesh displacement");
     prm.leave_subsection();
 
     prm.enter_subsection("Time stepping");

@@ -102,7 +102,11 @@ namespace PFEM
     static constexpr int dim = 2;
 
     void
-    remesh();
+    remesh(const std::vector<Point<dim>> &triangulated_positions);
+    bool
+    remesh_due() const;
+    void
+    follow_particles();
     FlowSolveReport
     solve_flow(const double dt);
     bool
@@ -174,6 +178,11 @@ namespace PFEM
     ParticleMesh       mesh;
     FlowSolver<dim>    flow_solver;
 
+    // Where the particles were at the last remesh, and whether the flow
+    // solver has yet to see that mesh (else it only moved with them).
+    std::vector<Point<dim>> position_at_remesh;
+    bool                    mesh_is_new = true;
+
     // Solution of the last step at the mesh vertices.
     std::vector<Tensor<1, dim>> vertex_velocity;
     std::vector<double>         vertex_pressure;
@@ -193,6 +202,7 @@ namespace PFEM
     double       area_moved    = 0.; // the old mesh at the new positions
     unsigned int inserted      = 0;
     unsigned int removed       = 0;
+    unsigned int remeshes      = 0; // after the initial mesh
 
     CsvWriter                                 time_series;
     std::vector<std::pair<double, std::string>> vtu_records;
@@ -229,15 +239,19 @@ namespace PFEM
   // triangles become a deal.II triangulation whose vertices are the
   // particles. Wall-wall boundary edges get the wall boundary id, the rest of
   // the boundary is free surface (traction free, the natural condition).
+  //
+  // The triangles come from `triangulated_positions`, the vertices from the
+  // particles' positions. The two differ only when a continued run rebuilds
+  // a mesh that has moved with the particles since it was made.
   void
-  PFEMProblem::remesh()
+  PFEMProblem::remesh(const std::vector<Point<dim>> &triangulated_positions)
   {
     {
       TimerOutput::Scope t(timer, "1 Delaunay + alpha shape");
       std::vector<bool> is_wall(particles.size());
       for (unsigned int i = 0; i < particles.size(); ++i)
         is_wall[i] = particles.is_wall(i);
-      alpha_shape = compute_alpha_shape(particles.position,
+      alpha_shape = compute_alpha_shape(triangulated_positions,
                                         is_wall,
                                         parameters.remeshing.alpha,
                                         h,
@@ -247,6 +261,40 @@ namespace PFEM
       TimerOutput::Scope t(timer, "2 triangulation rebuild");
       build_mesh(particles, alpha_shape, mesh);
     }
+    position_at_remesh = triangulated_positions;
+    mesh_is_new        = true;
+  }
+
+
+  // With Remeshing/Remesh displacement = f > 0, the mesh is rebuilt only once
+  // some particle (material or wall) has moved f h since the last remesh.
+  // In between it is a Lagrangian mesh: its vertices move with the particles
+  // and nothing is inserted or removed. f is at most 1/2, so that no
+  // particle gets far through a gap of the mesh it does not see.
+  bool
+  PFEMProblem::remesh_due() const
+  {
+    const double f = parameters.remeshing.remesh_displacement;
+    if (f == 0. || position_at_remesh.size() != particles.size())
+      return true;
+    const double limit_squared = (f * h) * (f * h);
+    for (unsigned int i = 0; i < particles.size(); ++i)
+      if ((particles.position[i] - position_at_remesh[i]).norm_square() > limit_squared)
+        return true;
+    return false;
+  }
+
+
+  void
+  PFEMProblem::follow_particles()
+  {
+    TimerOutput::Scope t(timer, "2 triangulation rebuild");
+    for (const auto &cell : mesh.triangulation.active_cell_iterators())
+      for (const unsigned int v : cell->vertex_indices())
+        cell->vertex(v) = particles.position[mesh.particle_of_vertex[cell->vertex_index(v)]];
+    mesh.area = 0.;
+    for (const auto &cell : mesh.triangulation.active_cell_iterators())
+      mesh.area += cell->measure();
   }
 
 
@@ -302,7 +350,11 @@ namespace PFEM
 
     {
       TimerOutput::Scope t(timer, "3a DoF + sparsity setup");
-      flow_solver.setup(mesh.triangulation, problem);
+      if (mesh_is_new)
+        flow_solver.setup(mesh.triangulation, problem);
+      else
+        flow_solver.reuse_mesh(problem);
+      mesh_is_new = false;
 
       const unsigned int n_vertices = mesh.particle_of_vertex.size();
       vertex_velocity.resize(n_vertices);
@@ -756,7 +808,8 @@ namespace PFEM
                       "removed",
                       "isolated",
                       "front_x_m",
-                      "height_at_wall_m"};
+                      "height_at_wall_m",
+                      "remeshed"};
     const std::string file = parameters.output.directory + "/time_series.csv";
     if (options.restart)
       {
@@ -791,6 +844,7 @@ namespace PFEM
     state.total_picard      = total_picard;
     state.inserted          = inserted;
     state.removed           = removed;
+    state.remeshes          = remeshes;
     state.initial_area      = initial_area;
     state.last_time_step    = last_time_step;
     state.time_series_bytes = time_series.size();
@@ -801,6 +855,10 @@ namespace PFEM
         for (unsigned int c = 0; c < dim; ++c)
           state.edge_velocities.push_back(velocity[c]);
       }
+    if (position_at_remesh != particles.position)
+      for (const Point<dim> &x : position_at_remesh)
+        for (unsigned int c = 0; c < dim; ++c)
+          state.position_at_remesh.push_back(x[c]);
     PFEM::save_checkpoint(parameters.output.directory + "/checkpoint.bin", state, particles);
   }
 
@@ -816,6 +874,7 @@ namespace PFEM
     total_picard                    = state.total_picard;
     inserted                        = state.inserted;
     removed                         = state.removed;
+    remeshes                        = state.remeshes;
     initial_area                    = state.initial_area;
     last_time_step                  = state.last_time_step;
     time_series_bytes_at_checkpoint = state.time_series_bytes;
@@ -832,6 +891,15 @@ namespace PFEM
           velocity[c] = state.edge_velocities[dim * e + c];
         edge_velocity[{state.edge_particle_ids[2 * e], state.edge_particle_ids[2 * e + 1]}] =
           velocity;
+      }
+    position_at_remesh.clear();
+    if (!state.position_at_remesh.empty())
+      {
+        if (state.position_at_remesh.size() != dim * particles.size())
+          throw InputError("--restart: corrupt checkpoint (positions at the last remesh)");
+        for (unsigned int i = 0; i < particles.size(); ++i)
+          position_at_remesh.emplace_back(state.position_at_remesh[dim * i],
+                                          state.position_at_remesh[dim * i + 1]);
       }
   }
 
@@ -959,6 +1027,7 @@ namespace PFEM
       {"final_time_s", number(time)},
       {"step_cuts", std::to_string(step_cuts)},
       {"nonlinear_iterations", std::to_string(total_picard)},
+      {"remeshes", std::to_string(remeshes)},
       {"particles_final", std::to_string(particles.size())},
       {"material_particles_final", std::to_string(particles.n_material())},
       {"cells_final", std::to_string(mesh.triangulation.n_active_cells())},
@@ -1015,7 +1084,9 @@ namespace PFEM
     else
       create_tank_scene(parameters, particles);
     open_output_files();
-    remesh();
+    if (position_at_remesh.empty())
+      position_at_remesh = particles.position;
+    remesh(position_at_remesh);
     if (!options.restart)
       initial_area = mesh.area;
     start_simulated_time = time;
@@ -1048,6 +1119,15 @@ namespace PFEM
               failure = "an element would invert";
             if (failure.empty())
               break;
+            // A mesh that moved with the particles may be the cause: rebuild
+            // it at the present positions (no insertion or removal) and retry
+            // before cutting the step.
+            if (position_at_remesh != particles.position)
+              {
+                remesh(particles.position);
+                ++remeshes;
+                continue;
+              }
 
             std::ostringstream message;
             message << "step " << step + 1 << " at t = " << time << " s, dt = " << dt
@@ -1078,8 +1158,15 @@ namespace PFEM
           write_vtu();
 
         const unsigned int inserted_before = inserted, removed_before = removed;
-        update_particle_distribution();
-        remesh();
+        const bool remeshed = remesh_due();
+        if (remeshed)
+          {
+            update_particle_distribution();
+            remesh(particles.position);
+            ++remeshes;
+          }
+        else
+          follow_particles();
         check_area_change();
 
         const Deposit deposit = measure_deposit();
@@ -1098,7 +1185,8 @@ namespace PFEM
                                double(removed - removed_before),
                                double(n_isolated_material()),
                                deposit.runout,
-                               deposit.height_at_wall});
+                               deposit.height_at_wall,
+                               double(remeshed)});
 
         if (parameters.output.print_interval > 0 &&
             step % parameters.output.print_interval == 0)

@@ -69,6 +69,15 @@ add_test(NAME step_pfem_run_control_taylor_hood
           ${CMAKE_CURRENT_SOURCE_DIR}/column_taylor_hood.prm
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control_taylor_hood)
 file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control_taylor_hood)
+# The same with a mesh kept between remeshes (Remesh displacement > 0): the
+# checkpoints fall on steps that did not remesh, and the continued run must
+# rebuild the moved mesh from the positions at the last remesh.
+add_test(NAME step_pfem_run_control_kept_mesh
+  COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/run_control.sh $<TARGET_FILE:step-pfem>
+          ${CMAKE_CURRENT_SOURCE_DIR}/dam_break_short.prm
+          ${CMAKE_CURRENT_SOURCE_DIR}/data/remesh_displacement.prm
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control_kept_mesh)
+file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control_kept_mesh)
 
 # An output directory that cannot be created: one line naming the entry.
 pfem_expect_failure(step_pfem_unwritable_output "Output/Directory: cannot create '/proc/pfem_test'"

@@ -22,6 +22,7 @@ namespace PFEM
     unsigned int total_picard = 0;
     unsigned int inserted     = 0;
     unsigned int removed      = 0;
+    unsigned int remeshes     = 0;
     double       initial_area = 0.;
     double       last_time_step = 0.; ///< of the last accepted step
 
@@ -36,6 +37,11 @@ namespace PFEM
     /// velocity at its middle (dim per edge).
     std::vector<unsigned int> edge_particle_ids;
     std::vector<double>       edge_velocities;
+
+    /// With Remeshing/Remesh displacement > 0: the particle positions at
+    /// the last remesh (dim per particle), from which the continued run
+    /// rebuilds the same mesh; empty if the mesh is that of the particles.
+    std::vector<double> position_at_remesh;
   };
 
   /// Write the state and the particles to `filename` (binary, exact; via a

@@ -77,7 +77,8 @@ namespace PFEM
    * iteration on the viscosity of the rheology. Trilinos matrix and vectors.
    *
    * Usage per step: setup(tria, problem) builds DoFs, constraints and the
-   * sparsity pattern; set_previous_state() gives v_n, p_n (and the initial
+   * sparsity pattern (or reuse_mesh(problem), if only the vertices of the
+   * last mesh moved); set_previous_state() gives v_n, p_n (and the initial
    * Picard guess); solve() runs the nonlinear iteration.
    */
   template <int dim>
@@ -92,6 +93,15 @@ namespace PFEM
     void
     setup(const Triangulation<dim> &triangulation,
           const FlowProblem<dim>   &problem);
+
+    /**
+     * The same mesh as at the last setup(), with moved vertices: keep the
+     * DoFs, the sparsity pattern and the solver's symbolic analysis, and
+     * renew the coefficients, the geometry and the constraint values. The
+     * results are those of a new setup() on the moved mesh.
+     */
+    void
+    reuse_mesh(const FlowProblem<dim> &problem);
 
     /// Time assembly and linear solves in sections of this timer.
     void
@@ -160,6 +170,13 @@ namespace PFEM
     }
 
   private:
+    /// The time-step coefficients and the FEValues of a new problem.
+    void
+    set_problem(const FlowProblem<dim> &problem);
+
+    /// Constraints of the wall DoFs, from problem.make_constraints.
+    void
+    make_constraints();
     /// A scope of `timer` for this section, or nothing without a timer.
     std::optional<TimerOutput::Scope>
     timer_scope(const std::string &section);

@@ -117,6 +117,9 @@ namespace PFEM
       double removal_distance;  ///< remove a particle closer than this * h
       double insertion_radius;  ///< insert where circumradius > this * h
       bool   drop_dry_wall_triangles; ///< see compute_alpha_shape()
+      /// Remesh once a particle has moved this * h since the last remesh
+      /// (0: every step); in between the mesh moves with the particles.
+      double remesh_displacement;
     } remeshing;
 
     struct TimeStepping
