@@ -89,114 +89,6 @@ namespace PFEM
 
 
 
-    /**
-     * The system matrix and right-hand side as AffineConstraints'
-     * distribute_local_to_global() template sees them, for the cells with
-     * constrained DoFs: its adds go straight into the Epetra arrays
-     * (Arrays: FlowSolver's SystemArrays), without Epetra's index maps.
-     */
-    template <typename Arrays>
-    class DirectMatrix
-    {
-    public:
-      using value_type = double;
-      using size_type  = types::global_dof_index;
-
-      DirectMatrix(const Arrays &arrays, const size_type size)
-        : arrays(arrays)
-        , size(size)
-      {}
-
-      virtual ~DirectMatrix() = default; // the template dynamic_casts it
-
-      size_type
-      m() const
-      {
-        return size;
-      }
-
-      size_type
-      n() const
-      {
-        return size;
-      }
-
-      void
-      add(const size_type row, const size_type column, const double value)
-      {
-        const int *entry = arrays.find(row, column);
-        AssertThrow(entry != nullptr, ExcMessage("entry missing from the sparsity pattern"));
-        arrays.value[entry - arrays.column] += value;
-      }
-
-      void
-      add(const size_type  row,
-          const size_type  n_columns,
-          const size_type *columns,
-          const double    *values,
-          const bool /*elide_zero_values*/,
-          const bool columns_are_sorted)
-      {
-        if (!(columns_are_sorted && arrays.sorted))
-          {
-            for (size_type k = 0; k < n_columns; ++k)
-              add(row, columns[k], values[k]);
-            return;
-          }
-        // Both sorted: each search starts where the last one ended.
-        const int *entry = arrays.column + arrays.row_start[row];
-        const int *end   = arrays.column + arrays.row_start[row + 1];
-        for (size_type k = 0; k < n_columns; ++k)
-          {
-            entry = std::lower_bound(entry, end, static_cast<int>(columns[k]));
-            AssertThrow(entry != end && *entry == static_cast<int>(columns[k]),
-                        ExcMessage("entry missing from the sparsity pattern"));
-            arrays.value[entry - arrays.column] += values[k];
-          }
-      }
-
-    private:
-      const Arrays   &arrays;
-      const size_type size;
-    };
-
-    class DirectVector
-    {
-    public:
-      using value_type = double;
-      using size_type  = types::global_dof_index;
-
-      DirectVector(double *values, const size_type size)
-        : values(values)
-        , length(size)
-      {}
-
-      size_type
-      size() const
-      {
-        return length;
-      }
-
-      double &
-      operator()(const size_type i)
-      {
-        return values[i];
-      }
-
-      void
-      add(const std::vector<size_type> &indices, const std::vector<double> &increments)
-      {
-        for (std::size_t k = 0; k < indices.size(); ++k)
-          values[indices[k]] += increments[k];
-      }
-
-    private:
-      double         *values;
-      const size_type length;
-    };
-
-
-
     /// A one-line description of an exception, without deal.II's file/line
     /// decoration.
     std::string
@@ -328,6 +220,7 @@ namespace PFEM
     , quadrature(velocity_degree(parameters.discretisation) + 1)
   {
     const unsigned int n = fe.n_dofs_per_cell();
+    AssertThrow(n <= max_dofs_per_cell, ExcMessage("raise FlowSolver::max_dofs_per_cell"));
     scratch.dof_indices.resize(n);
     scratch.dof_component.resize(n);
     for (unsigned int i = 0; i < n; ++i)
@@ -424,7 +317,7 @@ namespace PFEM
     rows_sorted.reset();
     cell_entry_positions.assign(std::size_t(triangulation.n_active_cells()) *
                                   fe.n_dofs_per_cell() * fe.n_dofs_per_cell(),
-                                -1);
+                                unset_position);
     // KLU orders the matrix itself (AMD): renumbering only costs set-up time
     // there (measured). ILU needs a bandwidth-reducing order.
     if (parameters.linear_solver == LinearSolverKind::iterative)
@@ -1104,31 +997,88 @@ namespace PFEM
                                       const SystemArrays &arrays)
   {
     const std::vector<types::global_dof_index> &dofs = scratch.dof_indices;
-    if (has_constrained_dof)
+    const int n        = dofs.size();
+    int      *position = &cell_entry_positions[std::size_t(cell_index) * n * n];
+    if (position[0] == unset_position)
+      find_cell_entry_positions(has_constrained_dof, arrays, position);
+
+    if (!has_constrained_dof)
       {
-        DirectMatrix<SystemArrays> matrix(arrays, dof_handler.n_dofs());
-        DirectVector               rhs(arrays.rhs, dof_handler.n_dofs());
-        constraints.distribute_local_to_global(scratch.matrix, scratch.rhs, dofs, matrix, rhs);
+        // Most cells: add the cell matrix straight into the CSR values.
+        for (int k = 0; k < n * n; ++k)
+          arrays.value[position[k]] += (&scratch.matrix(0, 0))[k];
+        for (int i = 0; i < n; ++i)
+          arrays.rhs[dofs[i]] += scratch.rhs(i);
         return;
       }
 
-    // Most cells have no constrained DoF: add the cell matrix straight into
-    // the Epetra value array, at positions found once per mesh.
-    const int n        = dofs.size();
-    int      *position = &cell_entry_positions[std::size_t(cell_index) * n * n];
-    if (position[0] < 0)
-      for (int i = 0; i < n; ++i)
-        for (int j = 0; j < n; ++j)
+    // A cell with a wall DoF, condensed as AffineConstraints::
+    // distribute_local_to_global() does for Dirichlet lines (and gives the
+    // same values): unconstrained rows lose the constrained columns, whose
+    // known values g_j move to the right-hand side; a constrained row keeps
+    // only |A_ii| (the mean |A_kk| of the cell if that is zero) on its
+    // diagonal and nothing on the right-hand side.
+    std::array<bool, max_dofs_per_cell>   constrained;
+    std::array<double, max_dofs_per_cell> known_value; // nonzero g_j only
+    std::array<int, max_dofs_per_cell>    inhomogeneous;
+    int                                   n_inhomogeneous = 0;
+    double                                mean_diagonal   = 0.;
+    for (int k = 0; k < n; ++k)
+      {
+        constrained[k] = constraints.is_constrained(dofs[k]);
+        if (constrained[k] && constraints.is_inhomogeneously_constrained(dofs[k]))
           {
-            const int *entry = arrays.find(dofs[i], dofs[j]);
-            AssertThrow(entry != nullptr,
-                        ExcMessage("cell entry missing from the sparsity pattern"));
-            position[i * n + j] = entry - arrays.column;
+            inhomogeneous[n_inhomogeneous++] = k;
+            known_value[k]                   = constraints.get_inhomogeneity(dofs[k]);
           }
-    for (int k = 0; k < n * n; ++k)
-      arrays.value[position[k]] += (&scratch.matrix(0, 0))[k];
+        mean_diagonal += std::abs(scratch.matrix(k, k));
+      }
+    mean_diagonal /= n;
     for (int i = 0; i < n; ++i)
-      arrays.rhs[dofs[i]] += scratch.rhs(i);
+      {
+        if (constrained[i])
+          {
+            const double d = std::abs(scratch.matrix(i, i));
+            arrays.value[position[i * n + i]] += (d != 0. ? d : mean_diagonal);
+            continue;
+          }
+        for (int j = 0; j < n; ++j)
+          if (position[i * n + j] != absent_position)
+            arrays.value[position[i * n + j]] += scratch.matrix(i, j);
+        double rhs = scratch.rhs(i);
+        for (int k = 0; k < n_inhomogeneous; ++k)
+          rhs -= scratch.matrix(i, inhomogeneous[k]) * known_value[inhomogeneous[k]];
+        if (rhs != 0.)
+          arrays.rhs[dofs[i]] += rhs;
+      }
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::find_cell_entry_positions(const bool          has_constrained_dof,
+                                             const SystemArrays &arrays,
+                                             int                *position) const
+  {
+    const std::vector<types::global_dof_index> &dofs = scratch.dof_indices;
+    const int n = dofs.size();
+    for (int i = 0; i < n; ++i)
+      for (int j = 0; j < n; ++j)
+        {
+          const bool kept = !has_constrained_dof ||
+                            (i == j || (!constraints.is_constrained(dofs[i]) &&
+                                        !constraints.is_constrained(dofs[j])));
+          if (!kept)
+            {
+              position[i * n + j] = absent_position;
+              continue;
+            }
+          const int *entry = arrays.find(dofs[i], dofs[j]);
+          AssertThrow(entry != nullptr,
+                      ExcMessage("cell entry missing from the sparsity pattern"));
+          position[i * n + j] = entry - arrays.column;
+        }
   }
 
 

@@ -327,6 +327,17 @@ namespace PFEM
                        const bool          has_constrained_dof,
                        const SystemArrays &arrays);
 
+    /// Where each entry of the cell matrix goes in the CSR values (found
+    /// once per mesh); absent_position for the dropped constrained columns.
+    void
+    find_cell_entry_positions(const bool          has_constrained_dof,
+                              const SystemArrays &arrays,
+                              int                *position) const;
+    static constexpr int unset_position  = -1;
+    static constexpr int absent_position = -2;
+    /// Local scratch size of add_cell_to_system() (Taylor-Hood in 3D: 34).
+    static constexpr unsigned int max_dofs_per_cell = 40;
+
     /// Symmetric diagonal scaling of the system before the solve; with
     /// recompute_scaling false, the scaling of the last solve is applied.
     void
