@@ -151,21 +151,20 @@ def column_table(binary, workdir, column_steps, full_column, remesh_displacement
                 f"subsection Remeshing\n  set Remesh displacement = {f:g}\nend\n"
             outdir = os.path.join(workdir, f"{name}_{f:g}")
             summary, timing, rss_kb = run_scene(binary, scene, outdir, more, repeat)
-            with open(os.path.join(outdir, "time_series.csv")) as series:
-                remeshes = sum(int(float(r["remeshed"])) for r in csv.DictReader(series))
             total = float(timing["total"])
             ratio = total / float(timing["3c linear solve"])
             lines.append(
                 f"| {name}{'' if name != 'kcl_test01' else f' (first {column_steps} steps)'}"
-                f" | {f:g} | {summary['steps']} | {remeshes} | {summary['nonlinear_iterations']}"
+                f" | {f:g} | {summary['steps']} | {summary['remeshes']}"
+                f" | {summary['nonlinear_iterations']}"
                 f" | {1e3 * float(summary['l_inf_m']):.1f} | {1e3 * float(summary['h_inf_m']):.1f}"
                 " | " + " | ".join(f"{float(timing.get(p, 0.)):.2f}" for p in COLUMN_PHASES) +
                 f" | {total:.1f} | {ratio:.2f} | {rss_kb / 1024:.0f} |")
             print(f"{name}, remesh displacement {f:g}: {total:.1f} s, overhead ratio {ratio:.2f}",
                   flush=True)
-    lines += ["", "Remeshes: steps that ended with a new mesh (Delaunay, alpha shape, DoFs); "
-              "with a remesh displacement f > 0 the other steps move the last mesh with the "
-              "particles (`Remeshing/Remesh displacement`).",
+    lines += ["", "Remeshes: new meshes (Delaunay, alpha shape, DoFs) after the first one "
+              "(`remeshes` of summary.csv); with a remesh displacement f > 0 the other steps "
+              "move the last mesh with the particles (`Remeshing/Remesh displacement`).",
               "", "Phases in seconds. The whole mesh-study column (a_i = 10, t/tau_c = 4, "
               "dt_max 1e-4 s) has the target of 60 s (issue 4)." if full_column else
               "The whole mesh-study column: `--full-column` (about 10 minutes)."]

@@ -999,12 +999,12 @@ namespace PFEM
     const std::vector<types::global_dof_index> &dofs = scratch.dof_indices;
     const int n        = dofs.size();
     int      *position = &cell_entry_positions[std::size_t(cell_index) * n * n];
-    if (position[0] == unset_position)
-      find_cell_entry_positions(has_constrained_dof, arrays, position);
 
     if (!has_constrained_dof)
       {
         // Most cells: add the cell matrix straight into the CSR values.
+        if (position[0] == unset_position)
+          find_cell_entry_positions(nullptr, arrays, position);
         for (int k = 0; k < n * n; ++k)
           arrays.value[position[k]] += (&scratch.matrix(0, 0))[k];
         for (int i = 0; i < n; ++i)
@@ -1018,7 +1018,7 @@ namespace PFEM
     // known values g_j move to the right-hand side; a constrained row keeps
     // only |A_ii| (the mean |A_kk| of the cell if that is zero) on its
     // diagonal and nothing on the right-hand side.
-    std::array<bool, max_dofs_per_cell>   constrained;
+    std::array<bool, max_dofs_per_cell>   constrained{};
     std::array<double, max_dofs_per_cell> known_value; // nonzero g_j only
     std::array<int, max_dofs_per_cell>    inhomogeneous;
     int                                   n_inhomogeneous = 0;
@@ -1034,6 +1034,8 @@ namespace PFEM
         mean_diagonal += std::abs(scratch.matrix(k, k));
       }
     mean_diagonal /= n;
+    if (position[0] == unset_position)
+      find_cell_entry_positions(constrained.data(), arrays, position);
     for (int i = 0; i < n; ++i)
       {
         if (constrained[i])
@@ -1057,7 +1059,7 @@ namespace PFEM
 
   template <int dim>
   void
-  FlowSolver<dim>::find_cell_entry_positions(const bool          has_constrained_dof,
+  FlowSolver<dim>::find_cell_entry_positions(const bool         *constrained,
                                              const SystemArrays &arrays,
                                              int                *position) const
   {
@@ -1066,9 +1068,8 @@ namespace PFEM
     for (int i = 0; i < n; ++i)
       for (int j = 0; j < n; ++j)
         {
-          const bool kept = !has_constrained_dof ||
-                            (i == j || (!constraints.is_constrained(dofs[i]) &&
-                                        !constraints.is_constrained(dofs[j])));
+          const bool kept =
+            constrained == nullptr || i == j || !(constrained[i] || constrained[j]);
           if (!kept)
             {
               position[i * n + j] = absent_position;

@@ -4,6 +4,19 @@
 
 namespace PFEM
 {
+  namespace
+  {
+    double
+    sum_of_cell_areas(const Triangulation<2> &triangulation)
+    {
+      double area = 0.;
+      for (const auto &cell : triangulation.active_cell_iterators())
+        area += cell->measure();
+      return area;
+    }
+  } // namespace
+
+
   void
   build_mesh(const ParticleCloud<2> &particles,
              const AlphaShape       &alpha_shape,
@@ -31,10 +44,8 @@ namespace PFEM
     mesh.triangulation.clear();
     mesh.triangulation.create_triangulation(vertices, cells, SubCellData());
 
-    mesh.area = 0.;
     for (const auto &cell : mesh.triangulation.active_cell_iterators())
       {
-        mesh.area += cell->measure();
         for (const auto f : cell->face_indices())
           if (cell->face(f)->at_boundary())
             {
@@ -45,6 +56,17 @@ namespace PFEM
                                                          BoundaryId::free_surface);
             }
       }
+    mesh.area = sum_of_cell_areas(mesh.triangulation);
+  }
+
+
+  void
+  move_mesh(const ParticleCloud<2> &particles, ParticleMesh &mesh)
+  {
+    for (const auto &cell : mesh.triangulation.active_cell_iterators())
+      for (const unsigned int v : cell->vertex_indices())
+        cell->vertex(v) = particles.position[mesh.particle_of_vertex[cell->vertex_index(v)]];
+    mesh.area = sum_of_cell_areas(mesh.triangulation);
   }
 
 

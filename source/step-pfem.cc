@@ -105,8 +105,9 @@ namespace PFEM
     remesh(const std::vector<Point<dim>> &triangulated_positions);
     bool
     remesh_due() const;
-    void
-    follow_particles();
+    /// Whether the particles moved since the mesh was made (a kept mesh).
+    bool
+    mesh_has_moved() const;
     FlowSolveReport
     solve_flow(const double dt);
     bool
@@ -285,16 +286,10 @@ namespace PFEM
   }
 
 
-  void
-  PFEMProblem::follow_particles()
+  bool
+  PFEMProblem::mesh_has_moved() const
   {
-    TimerOutput::Scope t(timer, "2 triangulation rebuild");
-    for (const auto &cell : mesh.triangulation.active_cell_iterators())
-      for (const unsigned int v : cell->vertex_indices())
-        cell->vertex(v) = particles.position[mesh.particle_of_vertex[cell->vertex_index(v)]];
-    mesh.area = 0.;
-    for (const auto &cell : mesh.triangulation.active_cell_iterators())
-      mesh.area += cell->measure();
+    return position_at_remesh != particles.position;
   }
 
 
@@ -855,7 +850,7 @@ namespace PFEM
         for (unsigned int c = 0; c < dim; ++c)
           state.edge_velocities.push_back(velocity[c]);
       }
-    if (position_at_remesh != particles.position)
+    if (mesh_has_moved())
       for (const Point<dim> &x : position_at_remesh)
         for (unsigned int c = 0; c < dim; ++c)
           state.position_at_remesh.push_back(x[c]);
@@ -1122,7 +1117,7 @@ namespace PFEM
             // A mesh that moved with the particles may be the cause: rebuild
             // it at the present positions (no insertion or removal) and retry
             // before cutting the step.
-            if (position_at_remesh != particles.position)
+            if (mesh_has_moved())
               {
                 remesh(particles.position);
                 ++remeshes;
@@ -1166,7 +1161,10 @@ namespace PFEM
             ++remeshes;
           }
         else
-          follow_particles();
+          {
+            TimerOutput::Scope t(timer, "2 triangulation rebuild");
+            move_mesh(particles, mesh);
+          }
         check_area_change();
 
         const Deposit deposit = measure_deposit();

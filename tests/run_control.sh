@@ -8,27 +8,26 @@
 # working directory); further parameter files are read after the scene.
 set -e
 binary=$1
-shift
-scene="$*"
+shift # the parameter files: "$@"
 fail() { echo "run_control: $*" >&2; exit 1; }
 rm -rf full split quiet
 # (the scene sets Output/Overwrite = true for its own test; the refusal run
 # below sets it back to false)
 
-"$binary" $scene --set Output/Directory=full --set "Output/Checkpoint interval=7" \
+"$binary" "$@" --set Output/Directory=full --set "Output/Checkpoint interval=7" \
   --set "Output/Print interval=10" \
   > full.log 2> full.err
 grep -q "ETA" full.err || fail "no progress line with an ETA on stderr"
 
-"$binary" $scene --set Output/Directory=split --set "Output/Checkpoint interval=7" \
+"$binary" "$@" --set Output/Directory=split --set "Output/Checkpoint interval=7" \
   --set "Time stepping/Maximum steps=20" > split1.log 2>&1
-if "$binary" $scene --set Output/Directory=split --set Output/Overwrite=false > refused.log 2> refused.err; then
+if "$binary" "$@" --set Output/Directory=split --set Output/Overwrite=false > refused.log 2> refused.err; then
   fail "a second run wrote into the first run's directory"
 fi
 grep -q "holds the results of another run" refused.err || fail "unclear refusal: $(cat refused.err)"
 test "$(wc -l < refused.err)" -eq 1 || fail "refusal is not one line"
 
-"$binary" $scene --set Output/Directory=split --set "Output/Checkpoint interval=7" \
+"$binary" "$@" --set Output/Directory=split --set "Output/Checkpoint interval=7" \
   --restart > split2.log 2>&1
 grep -q "continued from step 20" split2.log || fail "restart did not start at step 20"
 cmp full/time_series.csv split/time_series.csv || fail "time series differ after restart"
@@ -36,6 +35,6 @@ grep -v wall_time full/summary.csv > full_summary.csv
 grep -v wall_time split/summary.csv > split_summary.csv
 cmp full_summary.csv split_summary.csv || fail "summaries differ after restart"
 
-"$binary" $scene --set Output/Directory=quiet --set "Output/Print interval=1" --quiet > quiet.log 2> quiet.err
+"$binary" "$@" --set Output/Directory=quiet --set "Output/Print interval=1" --quiet > quiet.log 2> quiet.err
 test ! -s quiet.err || fail "--quiet printed on stderr"
 echo "run_control: refusal, restart and progress as expected"

@@ -177,6 +177,7 @@ namespace PFEM
     /// Constraints of the wall DoFs, from problem.make_constraints.
     void
     make_constraints();
+
     /// A scope of `timer` for this section, or nothing without a timer.
     std::optional<TimerOutput::Scope>
     timer_scope(const std::string &section);
@@ -328,9 +329,10 @@ namespace PFEM
                        const SystemArrays &arrays);
 
     /// Where each entry of the cell matrix goes in the CSR values (found
-    /// once per mesh); absent_position for the dropped constrained columns.
+    /// once per mesh). `constrained` flags the local DoFs (nullptr: none);
+    /// the columns a constrained DoF drops get absent_position.
     void
-    find_cell_entry_positions(const bool          has_constrained_dof,
+    find_cell_entry_positions(const bool         *constrained,
                               const SystemArrays &arrays,
                               int                *position) const;
     static constexpr int unset_position  = -1;

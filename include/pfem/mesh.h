@@ -43,6 +43,14 @@ namespace PFEM
              const AlphaShape       &alpha_shape,
              ParticleMesh           &mesh);
 
+  /**
+   * Move the vertices of `mesh` to the present positions of their particles,
+   * keeping its cells (a Lagrangian step between remeshes), and update its
+   * area.
+   */
+  void
+  move_mesh(const ParticleCloud<2> &particles, ParticleMesh &mesh);
+
   /// Sum of the areas of the given triangles at the given positions.
   double
   total_area(const std::vector<std::array<unsigned int, 3>> &triangles,
