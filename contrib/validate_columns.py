@@ -30,6 +30,8 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
+from benchmark import machine  # noqa: E402
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 COLUMNS = ["scene", "label", "a_i", "l_inf_mm", "h_inf_mm", "l_inf_measured_mm",
            "h_inf_measured_mm", "l_inf_error_pct", "h_inf_error_pct",
@@ -59,7 +61,8 @@ def scene_entry(prm_text, name):
     return float(match.group(1)) if match else None
 
 
-def aspect_ratio(prm_file, overrides):
+def block_size(prm_file, overrides):
+    """(width, height) of the column, from the scene and the overrides."""
     text = open(prm_file).read()
     width, height = scene_entry(text, "Block width"), scene_entry(text, "Block height")
     for o in overrides:
@@ -68,7 +71,25 @@ def aspect_ratio(prm_file, overrides):
             width = float(value)
         if key == "Scene/Block height":
             height = float(value)
+    return width, height
+
+
+def aspect_ratio(prm_file, overrides):
+    width, height = block_size(prm_file, overrides)
     return height / width if width and height else float("nan")
+
+
+def estimated_cost(prm_file, overrides):
+    """Particles times steps, up to a factor: the column's area over h^2
+    times the square root of its height (the end time is t/tau_c with
+    tau_c = sqrt(h_i/g)). Only used to start the longest runs first."""
+    width, height = block_size(prm_file, overrides)
+    spacing = scene_entry(open(prm_file).read(), "Particle spacing") or 1.
+    for o in overrides:
+        key, _, value = o.partition("=")
+        if key == "Remeshing/Particle spacing":
+            spacing = float(value)
+    return width * height * height ** 0.5 / spacing ** 2 if width and height else 0.
 
 
 def run_scene(binary, prm_file, directory, overrides, rerun, collect_only=False, presets=()):
@@ -122,7 +143,11 @@ def run_many(tasks, jobs, build, out, rerun=False, collect_only=False):
     rows = [None] * len(tasks)
     with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
         futures = {}
-        for i, (prm_file, label, overrides, presets) in enumerate(tasks):
+        # Longest first, so that no long run starts when the others are done.
+        order = sorted(range(len(tasks)),
+                       key=lambda i: -estimated_cost(tasks[i][0], tasks[i][2]))
+        for i in order:
+            prm_file, label, overrides, presets = tasks[i]
             name = os.path.splitext(os.path.basename(prm_file))[0]
             directory = os.path.abspath(os.path.join(out, label, name))
             futures[pool.submit(run_scene, binary, prm_file, directory, overrides, rerun,
@@ -159,10 +184,12 @@ def write_csv(rows, path):
     os.replace(path + ".tmp", path)
 
 
-def write_markdown(rows, path, title, command):
+def write_markdown(rows, path, title, command, footer=()):
     lines = ["# " + title, "", "Written by `%s`." % command, "",
              "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     lines += ["| " + " | ".join(str(r[c]) for c in COLUMNS) + " |" for r in rows]
+    if footer:
+        lines += [""] + list(footer)
     write_document(lines, path)
 
 
@@ -209,10 +236,13 @@ def main():
         write_csv(rows, args.csv)
     if not args.no_plots:
         plot_results(rows, args)
+    elapsed = "%d scenes in %.0f s with %d jobs (wall time of the whole set, on %s)" % (
+        len(rows), time.time() - start, args.jobs, machine())
     if args.table:
         write_markdown(rows, args.table, "Column collapse validation",
-                       "contrib/validate_columns.py " + " ".join(sys.argv[1:]))
-    print("%d scenes in %.0f s with %d jobs" % (len(rows), time.time() - start, args.jobs))
+                       "contrib/validate_columns.py " + " ".join(sys.argv[1:]),
+                       footer=[elapsed + "."])
+    print(elapsed)
     return 0 if all(r["outcome"] == "ok" for r in rows) else 1
 
 

@@ -349,7 +349,13 @@ namespace PFEM
               }
           }
 
-        // Dense LDL^T of the pivot block, then L21 and the update F22 - L21 D L21^T.
+        // Dense LDL^T of the m x ns panel, right-looking, column by column:
+        // L11, D and L21 in place, and W = L21 D (column k of the panel
+        // before its division by d_k) for the update F22 - L21 W^T, which
+        // goes column by column too (matrix-vector products). At these front
+        // sizes this takes fewer instructions than Eigen's triangular solve
+        // and triangular matrix product.
+        MatrixMap W(block.data(), nu, ns, Eigen::OuterStride<>(std::max(nu, 1)));
         for (int k = 0; k < ns; ++k)
           {
             const double d = F(k, k);
@@ -358,19 +364,18 @@ namespace PFEM
             for (int j = k + 1; j < ns; ++j)
               {
                 const double l = F(j, k) / d;
-                F.col(j).segment(j, ns - j) -= l * F.col(k).segment(j, ns - j);
+                F.col(j).segment(j, m - j) -= l * F.col(k).segment(j, m - j);
               }
-            F.col(k).segment(k + 1, ns - k - 1) /= d;
+            if (nu > 0)
+              W.col(k) = F.col(k).tail(nu);
+            F.col(k).segment(k + 1, m - k - 1) /= d;
           }
         if (nu > 0)
           {
-            auto L11 = F.topLeftCorner(ns, ns);
-            auto F21 = F.bottomLeftCorner(nu, ns);
-            L11.triangularView<Eigen::UnitLower>().transpose().solveInPlace<Eigen::OnTheRight>(F21);
-            MatrixMap W(block.data(), nu, ns, Eigen::OuterStride<>(nu));
-            W = F21;
-            F21 = F21 * L11.diagonal().cwiseInverse().asDiagonal();
-            F.bottomRightCorner(nu, nu).triangularView<Eigen::Lower>() -= W * F21.transpose();
+            const auto L21 = F.bottomLeftCorner(nu, ns);
+            auto F22 = F.bottomRightCorner(nu, nu);
+            for (int c = 0; c < nu; ++c)
+              F22.col(c).tail(nu - c).noalias() -= L21.bottomRows(nu - c) * W.row(c).transpose();
 
             // Push the update matrix (lower triangle, by columns).
             if (update_values.size() < value_top + std::size_t(nu) * nu)
