@@ -10,7 +10,7 @@ Usage:
   contrib/validate_columns.py [--jobs N] [--build DIR] [--out DIR] [--label L]
                               [--set Section/Entry=value]... [--preset FILE.prm]...
                               [--table FILE.md]
-                              [--csv FILE.csv] [--rerun] SCENE.prm...
+                              [--csv FILE.csv] [--rerun] [--collect-only] SCENE.prm...
 
 Unless --no-plots: contrib/plot_run.py draws deposit.png and history.png in
 every run directory, and (with --csv) runout against a_i next to the table.
@@ -227,23 +227,30 @@ def main():
     parser.add_argument("--rerun", action="store_true")
     parser.add_argument("--no-plots", action="store_true",
                         help="skip the PNGs of contrib/plot_run.py")
+    parser.add_argument("--collect-only", action="store_true",
+                        help="run nothing: tabulate the runs that exist ('not run' for the others)")
     args = parser.parse_args()
 
     start = time.time()
     rows = run_all(args.scenes, args.label, args.overrides, args.jobs, args.build,
-                   args.out, args.rerun, presets=[os.path.abspath(p) for p in args.presets])
+                   args.out, args.rerun, collect_only=args.collect_only,
+                   presets=[os.path.abspath(p) for p in args.presets])
     if args.csv:
         write_csv(rows, args.csv)
     if not args.no_plots:
         plot_results(rows, args)
     elapsed = "%d scenes in %.0f s with %d jobs (wall time of the whole set, on %s)" % (
         len(rows), time.time() - start, args.jobs, machine())
+    if args.collect_only:
+        elapsed = "%d of %d scenes ran; the sum of their wall times is %.0f s (--collect-only)" % (
+            sum(r["outcome"] == "ok" for r in rows), len(rows),
+            sum(float(r["wall_time_s"]) for r in rows if r["wall_time_s"]))
     if args.table:
         write_markdown(rows, args.table, "Column collapse validation",
                        "contrib/validate_columns.py " + " ".join(sys.argv[1:]),
                        footer=[elapsed + "."])
     print(elapsed)
-    return 0 if all(r["outcome"] == "ok" for r in rows) else 1
+    return 0 if all_ran(rows) else 1
 
 
 if __name__ == "__main__":
