@@ -30,13 +30,13 @@ namespace PFEM
     const unsigned int n_wall = n_spacings(scene.tank_height, h);
     const unsigned int layers = scene.wall_layers;
 
-    // Material: columns x = h ... (stopping one spacing short of the right
-    // wall), rows y = h ... block height. A door, if any, stands at
-    // x = block width, so the material domain is the same with and without
-    // it: the material columns then stop one spacing short of the door.
+    // Material: columns x = h ... block width (stopping one spacing short
+    // of the right wall), rows y = h ... block height. A door, if any,
+    // stands one spacing beyond the last column, so that the material is
+    // the same with and without it.
     const bool         door = scene.door_speed > 0.;
     const unsigned int n_block = n_spacings(scene.block_width, h);
-    const unsigned int nx = std::min(door ? n_block - 1 : n_block, n_tank - 1);
+    const unsigned int nx = std::min(n_block, n_tank - 1);
     const unsigned int ny = n_spacings(scene.block_height, h);
     for (unsigned int j = 1; j <= ny; ++j)
       for (unsigned int i = 1; i <= nx; ++i)
@@ -46,7 +46,7 @@ namespace PFEM
     // (a moving no-slip wall).
     if (door)
       for (unsigned int j = 1; j <= ny; ++j)
-        particles.add(Point<2>(n_block * h, j * h),
+        particles.add(Point<2>((nx + 1) * h, j * h),
                       ParticleKind::wall,
                       Tensor<1, 2>({0., scene.door_speed}));
 

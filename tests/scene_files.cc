@@ -5,6 +5,8 @@
 // step and tolerance and leaves the scene's column alone.
 
 #include <pfem/parameters.h>
+#include <pfem/particles.h>
+#include <pfem/scene.h>
 
 #include "tests.h"
 
@@ -55,5 +57,25 @@ main(int argc, char **argv)
               << " m, h = " << p.remeshing.particle_spacing
               << " m, dt_max = " << p.time.max_time_step
               << " s, tolerance = " << p.solver.nonlinear_tolerance << std::endl;
+    }
+
+  // A lifted door stands one spacing beyond the column: the material is the
+  // same as when the door is removed at t = 0.
+  for (const std::string door_speed : {"0", "1.5"})
+    {
+      const Parameters p = read_parameters({scene}, {"Scene/Door speed=" + door_speed});
+      ParticleCloud<2> particles;
+      create_tank_scene(p, particles);
+      double material_right = 0., door_x = -1.;
+      for (unsigned int i = 0; i < particles.size(); ++i)
+        if (particles.kind[i] == ParticleKind::material)
+          material_right = std::max(material_right, particles.position[i][0]);
+        else if (particles.velocity[i].norm() > 0.)
+          door_x = particles.position[i][0];
+      deallog << "kcl_test03, door speed " << door_speed << ": " << particles.n_material()
+              << " material particles up to x = " << material_right << " m";
+      if (door_x > 0.)
+        deallog << ", door at x = " << door_x << " m";
+      deallog << std::endl;
     }
 }
