@@ -61,17 +61,22 @@ def scene_entry(prm_text, name):
     return float(match.group(1)) if match else None
 
 
+def entry_value(prm_text, overrides, name, key):
+    """The number of entry `name` in the scene text, unless an override
+    "key=value" sets it."""
+    value = scene_entry(prm_text, name)
+    for o in overrides:
+        k, _, v = o.partition("=")
+        if k == key:
+            value = float(v)
+    return value
+
+
 def block_size(prm_file, overrides):
     """(width, height) of the column, from the scene and the overrides."""
     text = open(prm_file).read()
-    width, height = scene_entry(text, "Block width"), scene_entry(text, "Block height")
-    for o in overrides:
-        key, _, value = o.partition("=")
-        if key == "Scene/Block width":
-            width = float(value)
-        if key == "Scene/Block height":
-            height = float(value)
-    return width, height
+    return (entry_value(text, overrides, "Block width", "Scene/Block width"),
+            entry_value(text, overrides, "Block height", "Scene/Block height"))
 
 
 def aspect_ratio(prm_file, overrides):
@@ -84,11 +89,8 @@ def estimated_cost(prm_file, overrides):
     times the square root of its height (the end time is t/tau_c with
     tau_c = sqrt(h_i/g)). Only used to start the longest runs first."""
     width, height = block_size(prm_file, overrides)
-    spacing = scene_entry(open(prm_file).read(), "Particle spacing") or 1.
-    for o in overrides:
-        key, _, value = o.partition("=")
-        if key == "Remeshing/Particle spacing":
-            spacing = float(value)
+    spacing = entry_value(open(prm_file).read(), overrides, "Particle spacing",
+                          "Remeshing/Particle spacing") or 1.
     return width * height * height ** 0.5 / spacing ** 2 if width and height else 0.
 
 
@@ -239,12 +241,13 @@ def main():
         write_csv(rows, args.csv)
     if not args.no_plots:
         plot_results(rows, args)
-    elapsed = "%d scenes in %.0f s with %d jobs (wall time of the whole set, on %s)" % (
-        len(rows), time.time() - start, args.jobs, machine())
     if args.collect_only:
         elapsed = "%d of %d scenes ran; the sum of their wall times is %.0f s (--collect-only)" % (
             sum(r["outcome"] == "ok" for r in rows), len(rows),
             sum(float(r["wall_time_s"]) for r in rows if r["wall_time_s"]))
+    else:
+        elapsed = "%d scenes in %.0f s with %d jobs (wall time of the whole set, on %s)" % (
+            len(rows), time.time() - start, args.jobs, machine())
     if args.table:
         write_markdown(rows, args.table, "Column collapse validation",
                        "contrib/validate_columns.py " + " ".join(sys.argv[1:]),
