@@ -10,7 +10,7 @@ namespace PFEM
 {
   namespace
   {
-    constexpr std::uint32_t checkpoint_version = 4;
+    constexpr std::uint32_t checkpoint_version = 5;
     const std::string       checkpoint_magic   = "pfem-checkpoint";
 
     template <typename T>
@@ -147,6 +147,7 @@ namespace PFEM
       field(state.edge_particle_ids);
       field(state.edge_velocities);
       field(state.position_at_remesh);
+      field(state.interior_ids_at_remesh);
 
       field(particles.position);
       field(particles.velocity);

@@ -260,6 +260,15 @@ namespace PFEM
                         Patterns::Double(0.),
                         "Alpha-shape parameter: a Delaunay triangle is kept "
                         "if its circumradius is at most Alpha * h.");
+      prm.declare_entry("Free-surface alpha",
+                        "0",
+                        Patterns::Double(0.),
+                        "A smaller Alpha for a Delaunay triangle whose three "
+                        "vertices were all exposed at the last remesh (on its "
+                        "free surface, or in no triangle: a drop, a dry wall): "
+                        "such a triangle closes a gap across the free surface "
+                        "and adds area that was empty. 0: Alpha, i.e. no "
+                        "separate rule. Between 0 and Alpha.");
       prm.declare_entry("Removal distance",
                         "0.4",
                         Patterns::Double(0., 1.),
@@ -574,6 +583,7 @@ namespace PFEM
     prm.enter_subsection("Remeshing");
     remeshing.particle_spacing = prm.get_double("Particle spacing");
     remeshing.alpha            = prm.get_double("Alpha");
+    remeshing.free_surface_alpha = prm.get_double("Free-surface alpha");
     remeshing.removal_distance = prm.get_double("Removal distance");
     remeshing.insertion_radius = prm.get_double("Insertion radius");
     remeshing.drop_dry_wall_triangles = prm.get_bool("Drop dry wall triangles");
@@ -636,6 +646,10 @@ namespace PFEM
     const double h = remeshing.particle_spacing;
     require(h > 0, "Remeshing/Particle spacing", h, "must be > 0 [m]");
     require(remeshing.alpha > 0, "Remeshing/Alpha", remeshing.alpha, "must be > 0");
+    require(remeshing.free_surface_alpha <= remeshing.alpha,
+            "Remeshing/Free-surface alpha",
+            remeshing.free_surface_alpha,
+            "must be between 0 (off) and Remeshing/Alpha");
     require(remeshing.insertion_radius < remeshing.alpha,
             "Remeshing/Insertion radius",
             remeshing.insertion_radius,

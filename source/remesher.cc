@@ -84,10 +84,14 @@ namespace PFEM
                       const std::vector<bool>     &is_wall,
                       const double                 alpha,
                       const double                 h,
-                      const bool                   drop_dry_wall_triangles)
+                      const bool                   drop_dry_wall_triangles,
+                      const std::vector<bool>     &exposed,
+                      const double                 exposed_alpha)
   {
     const unsigned int n_particles = positions.size();
     AssertDimension(is_wall.size(), n_particles);
+    Assert(exposed.empty() || exposed.size() == n_particles,
+           ExcDimensionMismatch(exposed.size(), n_particles));
     AssertThrow(alpha > 0. && h > 0.,
                 ExcMessage("The alpha shape needs alpha > 0 and h > 0."));
 
@@ -124,6 +128,8 @@ namespace PFEM
     // faces, which have an enormous circumradius anyway).
     constexpr unsigned int candidate          = 0;
     const double           max_radius_squared = (alpha * h) * (alpha * h);
+    const double           max_exposed_radius_squared =
+      (exposed_alpha * h) * (exposed_alpha * h);
     std::vector<Delaunay::Face_handle> candidates;
     candidates.reserve(2 * n_particles);
     for (const Delaunay::Face_handle face : triangulation.finite_face_handles())
@@ -139,8 +145,11 @@ namespace PFEM
         const Point<2> &b    = positions[v1];
         const Point<2> &c    = positions[v2];
         const double    area = signed_area(a, b, c);
+        const bool      all_exposed =
+          !exposed.empty() && exposed[v0] && exposed[v1] && exposed[v2];
         if (!(area > 0.) ||
-            !(circumradius_squared(a, b, c, area) <= max_radius_squared))
+            !(circumradius_squared(a, b, c, area) <=
+              (all_exposed ? max_exposed_radius_squared : max_radius_squared)))
           continue;
         face->info() = candidate;
         candidates.push_back(face);

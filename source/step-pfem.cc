@@ -108,6 +108,10 @@ namespace PFEM
     /// Whether the particles moved since the mesh was made (a kept mesh).
     bool
     mesh_has_moved() const;
+    std::vector<bool>
+    exposed_particles() const;
+    std::vector<unsigned int>
+    interior_particle_ids() const;
     FlowSolveReport
     solve_flow(const double dt);
     bool
@@ -184,6 +188,13 @@ namespace PFEM
     std::vector<Point<dim>> position_at_remesh;
     bool                    mesh_is_new = true;
 
+    // Remeshing/Free-surface alpha: the ids of the particles of the current
+    // mesh that are not exposed (wet wall particles, and material particles
+    // off its free surface), and those of the mesh before it, which the last
+    // remesh used. Both sorted.
+    std::vector<unsigned int> interior_ids;
+    std::vector<unsigned int> interior_ids_at_remesh;
+
     // Solution of the last step at the mesh vertices.
     std::vector<Tensor<1, dim>> vertex_velocity;
     std::vector<double>         vertex_pressure;
@@ -252,11 +263,15 @@ namespace PFEM
       std::vector<bool> is_wall(particles.size());
       for (unsigned int i = 0; i < particles.size(); ++i)
         is_wall[i] = particles.is_wall(i);
+      interior_ids_at_remesh = interior_ids;
       alpha_shape = compute_alpha_shape(triangulated_positions,
                                         is_wall,
                                         parameters.remeshing.alpha,
                                         h,
-                                        parameters.remeshing.drop_dry_wall_triangles);
+                                        parameters.remeshing.drop_dry_wall_triangles,
+                                        exposed_particles(),
+                                        parameters.remeshing.free_surface_alpha);
+      interior_ids = interior_particle_ids();
     }
     {
       TimerOutput::Scope t(timer, "2 triangulation rebuild");
@@ -264,6 +279,45 @@ namespace PFEM
     }
     position_at_remesh = triangulated_positions;
     mesh_is_new        = true;
+  }
+
+
+  // With Remeshing/Free-surface alpha, a triangle made of exposed particles
+  // only is held to the smaller radius: where two free surfaces meet (or a
+  // jet reaches a dry wall), a Delaunay triangle spans the empty gap between
+  // them before the material closes it. Exposed are the material particles
+  // on the last mesh's free surface, and all particles in none of its
+  // triangles (a dry wall particle, a drop). Nothing is exposed before the
+  // first mesh.
+  std::vector<bool>
+  PFEMProblem::exposed_particles() const
+  {
+    if (parameters.remeshing.free_surface_alpha == 0. || interior_ids.empty())
+      return {};
+    std::vector<bool> exposed(particles.size());
+    for (unsigned int i = 0; i < particles.size(); ++i)
+      exposed[i] = !std::binary_search(interior_ids.begin(), interior_ids.end(), particles.id[i]);
+    return exposed;
+  }
+
+
+  std::vector<unsigned int>
+  PFEMProblem::interior_particle_ids() const
+  {
+    if (parameters.remeshing.free_surface_alpha == 0.)
+      return {};
+    std::vector<bool> interior = alpha_shape.in_mesh;
+    for (const auto &edge : alpha_shape.boundary_edges)
+      if (edge.kind == BoundaryKind::free_surface)
+        for (const unsigned int i : {edge.first, edge.second})
+          if (!particles.is_wall(i))
+            interior[i] = false;
+    std::vector<unsigned int> ids;
+    for (unsigned int i = 0; i < particles.size(); ++i)
+      if (interior[i])
+        ids.push_back(particles.id[i]);
+    std::sort(ids.begin(), ids.end());
+    return ids;
   }
 
 
@@ -854,6 +908,7 @@ namespace PFEM
       for (const Point<dim> &x : position_at_remesh)
         for (unsigned int c = 0; c < dim; ++c)
           state.position_at_remesh.push_back(x[c]);
+    state.interior_ids_at_remesh = interior_ids_at_remesh;
     PFEM::save_checkpoint(parameters.output.directory + "/checkpoint.bin", state, particles);
   }
 
@@ -874,6 +929,7 @@ namespace PFEM
     last_time_step                  = state.last_time_step;
     time_series_bytes_at_checkpoint = state.time_series_bytes;
     vtu_records                     = state.vtu_records;
+    interior_ids                    = state.interior_ids_at_remesh;
     edge_velocity.clear();
     const std::size_t n_edges = state.edge_particle_ids.size() / 2;
     if (state.edge_particle_ids.size() != 2 * n_edges ||

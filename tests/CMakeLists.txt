@@ -79,6 +79,15 @@ add_test(NAME step_pfem_run_control_kept_mesh
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control_kept_mesh)
 file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control_kept_mesh)
 
+# The same with Remeshing/Free-surface alpha: the continued run must rebuild
+# its mesh with the exposed particles of the mesh before it.
+add_test(NAME step_pfem_run_control_free_surface_alpha
+  COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/run_control.sh $<TARGET_FILE:step-pfem>
+          ${CMAKE_CURRENT_SOURCE_DIR}/dam_break_short.prm
+          ${CMAKE_CURRENT_SOURCE_DIR}/data/free_surface_alpha.prm
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control_free_surface_alpha)
+file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control_free_surface_alpha)
+
 # An output directory that cannot be created: one line naming the entry.
 pfem_expect_failure(step_pfem_unwritable_output "Output/Directory: cannot create '/proc/pfem_test'"
   ${CMAKE_CURRENT_SOURCE_DIR}/hydrostatic_column.prm --set Output/Directory=/proc/pfem_test)

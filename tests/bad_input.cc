@@ -53,6 +53,8 @@ main(int argc, char **argv)
                  "subsection Remeshing\n  set Particle spacing = 0.2\nend\n");
   check_rejected("insertion_beyond_alpha",
                  "subsection Remeshing\n  set Alpha = 1.2\n  set Insertion radius = 1.5\nend\n");
+  check_rejected("free_surface_alpha_beyond_alpha",
+                 "subsection Remeshing\n  set Alpha = 1.2\n  set Free-surface alpha = 1.5\nend\n");
   check_rejected("unknown_rheology", "subsection Material\n  set Rheology = honey\nend\n");
   check_rejected("zero_density", "subsection Material\n  set Density = 0\nend\n");
   check_rejected("block_wider_than_tank",

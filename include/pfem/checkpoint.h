@@ -42,6 +42,11 @@ namespace PFEM
     /// the last remesh (dim per particle), from which the continued run
     /// rebuilds the same mesh; empty if the mesh is that of the particles.
     std::vector<double> position_at_remesh;
+
+    /// With Remeshing/Free-surface alpha: the ids of the interior material
+    /// particles of the mesh before the last remesh (sorted), which that
+    /// remesh used and the continued run uses again.
+    std::vector<unsigned int> interior_ids_at_remesh;
   };
 
   /// Write the state and the particles to `filename` (binary, exact; via a

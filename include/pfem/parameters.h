@@ -114,6 +114,8 @@ namespace PFEM
     {
       double particle_spacing;  ///< h [m]
       double alpha;             ///< alpha-shape parameter (R_max = alpha h)
+      /// R_max / h for a triangle of exposed particles only; 0: alpha
+      double free_surface_alpha;
       double removal_distance;  ///< remove a particle closer than this * h
       double insertion_radius;  ///< insert where circumradius > this * h
       bool   drop_dry_wall_triangles; ///< see compute_alpha_shape()

@@ -55,6 +55,14 @@ namespace PFEM
    * discarded if one of its material-wall edges is on the boundary: it spans
    * the dry wall above or ahead of a contact line.
    *
+   * `exposed` (empty, or one flag per particle) marks the material
+   * particles that were on the free surface of the last mesh, and the
+   * particles in no triangle of it. A triangle whose three vertices are all
+   * exposed is
+   * new contact across a free surface (a closing gap, a splash landing, a
+   * jet reaching a wall): it is kept only if its circumradius is at most
+   * `exposed_alpha * h`.
+   *
    * Boundary edges run with the kept body on their left.
    *
    * This is the only part of the program that uses CGAL.
@@ -64,7 +72,9 @@ namespace PFEM
                       const std::vector<bool>     &is_wall,
                       const double                 alpha,
                       const double                 h,
-                      const bool                   drop_dry_wall_triangles = false);
+                      const bool                   drop_dry_wall_triangles = false,
+                      const std::vector<bool>     &exposed = {},
+                      const double                 exposed_alpha = 0.);
 
   /// Circumradius of the triangle (a, b, c).
   double
