@@ -1,6 +1,7 @@
 // The alpha shape of compute_alpha_shape() on particle layouts whose answer
 // is known from the geometry: full and L-shaped grids, separate blocks, a
-// lone particle, material on wall rows, coincident and jittered particles.
+// lone particle, material on wall rows, coincident and jittered particles,
+// the dry-wall rule and the free-surface alpha across a gap.
 // Every expected value is computed here from the layout, not by the code
 // under test.
 
@@ -490,6 +491,41 @@ namespace
                                 total_area(dry, l) >= block - 0.5 * h * h * (1 + 1e-12))
             << std::endl;
   }
+
+  // 9. Free-surface alpha: two 5 x 5 blocks facing each other across a gap
+  // of 1.2 h. The triangles across the gap have legs h and 1.2 h, a
+  // circumradius of sqrt(1 + 1.44) h / 2 = 0.781 h: within alpha = 1.2, so
+  // without the rule they bridge the blocks into one body of area
+  // (16 + 16 + 4 * 1.2) h^2. All their vertices are on the blocks' free
+  // surfaces (exposed), so with a free-surface alpha of 0.75 they go, and
+  // the two blocks stay apart, each of area 16 h^2. The blocks' own corner
+  // triangles, of three exposed vertices and R = h / sqrt(2) = 0.707 h, stay.
+  void
+  test_free_surface_alpha(bool &ccw)
+  {
+    constexpr double gap = 1.2 * h;
+    Layout           l;
+    std::vector<bool> exposed;
+    for (int block = 0; block < 2; ++block)
+      for (int j = 0; j <= 4; ++j)
+        for (int i = 0; i <= 4; ++i)
+          {
+            l.add(block * (4 * h + gap) + i * h, j * h);
+            exposed.push_back(i == 0 || i == 4 || j == 0 || j == 4);
+          }
+    const AlphaShape off = compute_alpha_shape(l.x, l.wall, alpha, h);
+    const AlphaShape on  = compute_alpha_shape(l.x, l.wall, alpha, h, false, exposed, 0.75);
+    report("free-surface alpha off", off, l, ccw);
+    report("free-surface alpha 0.75", on, l, ccw);
+    deallog << "free-surface alpha: off, one body of area (32 + 4.8) h^2: "
+            << PFEMTests::check(off.n_bodies == 1 &&
+                                close(total_area(off, l), (32 + 4 * 1.2) * h * h, 1e-10))
+            << std::endl;
+    deallog << "free-surface alpha: 0.75, two bodies of 16 h^2 and 32 triangles each: "
+            << PFEMTests::check(on.n_bodies == 2 && on.triangles.size() == 64 &&
+                                close(total_area(on, l), 32 * h * h, 1e-10))
+            << std::endl;
+  }
 } // namespace
 
 
@@ -510,6 +546,7 @@ main(int argc, char **argv)
   test_duplicates(ccw);
   test_jittered(ccw);
   test_dry_wall(ccw);
+  test_free_surface_alpha(ccw);
   // 5.
   deallog << "all kept triangles counter-clockwise: " << PFEMTests::check(ccw)
           << std::endl;
