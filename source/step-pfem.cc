@@ -616,19 +616,15 @@ namespace PFEM
     // A lifted door is removed once its lowest particle clears the material.
     if (parameters.scene.door_speed > 0.)
       {
-        // The door is the only moving wall.
-        auto is_door = [&](const unsigned int i) {
-          return particles.is_wall(i) && particles.velocity[i].norm() > 0.;
-        };
         double material_top = 0., door_bottom = std::numeric_limits<double>::max();
         for (unsigned int i = 0; i < n_old; ++i)
-          if (is_door(i))
+          if (particles.is_moving_wall(i))
             door_bottom = std::min(door_bottom, particles.position[i][1]);
           else if (!particles.is_wall(i))
             material_top = std::max(material_top, particles.position[i][1]);
         if (door_bottom > material_top + h) // also false if there is no door left
           for (unsigned int i = 0; i < n_old; ++i)
-            remove[i] = remove[i] || is_door(i);
+            remove[i] = remove[i] || particles.is_moving_wall(i);
       }
 
     remove.resize(particles.size(), false);

@@ -70,7 +70,7 @@ main(int argc, char **argv)
       for (unsigned int i = 0; i < particles.size(); ++i)
         if (particles.kind[i] == ParticleKind::material)
           material_right = std::max(material_right, particles.position[i][0]);
-        else if (particles.velocity[i].norm() > 0.)
+        else if (particles.is_moving_wall(i))
           door_x = particles.position[i][0];
       deallog << "kcl_test03, door speed " << door_speed << ": " << particles.n_material()
               << " material particles up to x = " << material_right << " m";

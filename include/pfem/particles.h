@@ -45,6 +45,13 @@ namespace PFEM
       return kind[i] == ParticleKind::wall;
     }
 
+    /// A wall particle with a velocity: the lifted door is the only one.
+    bool
+    is_moving_wall(const unsigned int i) const
+    {
+      return is_wall(i) && velocity[i].norm_square() > 0.;
+    }
+
     unsigned int
     n_material() const;
 
