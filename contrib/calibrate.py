@@ -82,7 +82,7 @@ def main():
     lines += ["", "Targets (issue 3): within 5% of the measurement for the flow formulation on "
               "test 1 of each material, and for the strain-rate dependent law on tests 1-3. "
               "'not run': no summary in the run directory (the flow formulation on tests 2 and 3 has "
-              "no target; it was not rerun this session). Al2O3's l_inf uses a deposit "
+              "no target). Al2O3's l_inf uses a deposit "
               "thickness of 3 mm (two grains); `doc/results.md` gives its sensitivity."]
     validate_columns.write_document(lines, os.path.join(ROOT, "doc", md_name))
     print("wrote doc/%s and doc/%s" % (csv_name, md_name))
