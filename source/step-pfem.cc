@@ -108,8 +108,11 @@ namespace PFEM
     /// Whether the particles moved since the mesh was made (a kept mesh).
     bool
     mesh_has_moved() const;
+    /// Remeshing/Free-surface alpha: per particle, is it exposed to the
+    /// next remesh (empty if the rule is off or there is no mesh yet)?
     std::vector<bool>
     exposed_particles() const;
+    /// The sorted ids of the particles the current mesh leaves unexposed.
     std::vector<unsigned int>
     interior_particle_ids() const;
     FlowSolveReport

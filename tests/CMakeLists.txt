@@ -56,37 +56,31 @@ pfem_expect_failure(step_pfem_set_unknown_entry
   "--set 'Remeshing/Alpah=1.3'"
   ${CMAKE_CURRENT_SOURCE_DIR}/hydrostatic_column.prm --set Remeshing/Alpah=1.3)
 
-# Refusal to mix two runs' results, bit-identical restart, progress on stderr.
-add_test(NAME step_pfem_run_control
-  COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/run_control.sh $<TARGET_FILE:step-pfem>
-          ${CMAKE_CURRENT_SOURCE_DIR}/dam_break_short.prm
-  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control)
-file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control)
-# The same with Taylor-Hood, whose carried edge velocities are in the
-# checkpoint.
-add_test(NAME step_pfem_run_control_taylor_hood
-  COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/run_control.sh $<TARGET_FILE:step-pfem>
-          ${CMAKE_CURRENT_SOURCE_DIR}/column_taylor_hood.prm
-  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control_taylor_hood)
-file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control_taylor_hood)
-# The same with a mesh kept between remeshes (Remesh displacement > 0): the
-# checkpoints fall on steps that did not remesh, and the continued run must
-# rebuild the moved mesh from the positions at the last remesh.
-add_test(NAME step_pfem_run_control_kept_mesh
-  COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/run_control.sh $<TARGET_FILE:step-pfem>
-          ${CMAKE_CURRENT_SOURCE_DIR}/dam_break_short.prm
-          ${CMAKE_CURRENT_SOURCE_DIR}/data/remesh_displacement.prm
-  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control_kept_mesh)
-file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control_kept_mesh)
-
-# The same with Remeshing/Free-surface alpha: the continued run must rebuild
-# its mesh with the exposed particles of the mesh before it.
-add_test(NAME step_pfem_run_control_free_surface_alpha
-  COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/run_control.sh $<TARGET_FILE:step-pfem>
-          ${CMAKE_CURRENT_SOURCE_DIR}/dam_break_short.prm
-          ${CMAKE_CURRENT_SOURCE_DIR}/data/free_surface_alpha.prm
-  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control_free_surface_alpha)
-file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/run_control_free_surface_alpha)
+# Refusal to mix two runs' results, bit-identical restart, progress on stderr
+# (tests/run_control.sh): a scene and the parameter files read after it,
+# stopped after stop_step steps and continued, in its own working directory.
+function(pfem_run_control name stop_step)
+  set(directory ${CMAKE_CURRENT_BINARY_DIR}/${name})
+  file(MAKE_DIRECTORY ${directory})
+  list(TRANSFORM ARGN PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)
+  add_test(NAME step_pfem_${name}
+    COMMAND env STOP_STEP=${stop_step}
+            sh ${CMAKE_CURRENT_SOURCE_DIR}/run_control.sh $<TARGET_FILE:step-pfem> ${ARGN}
+    WORKING_DIRECTORY ${directory})
+endfunction()
+pfem_run_control(run_control 20 dam_break_short.prm)
+# Taylor-Hood, whose carried edge velocities are in the checkpoint.
+pfem_run_control(run_control_taylor_hood 20 column_taylor_hood.prm)
+# A mesh kept between remeshes (Remesh displacement > 0): the checkpoints
+# fall on steps that did not remesh, and the continued run must rebuild the
+# moved mesh from the positions at the last remesh.
+pfem_run_control(run_control_kept_mesh 20 dam_break_short.prm data/remesh_displacement.prm)
+# Remeshing/Free-surface alpha: the continued run must rebuild its mesh with
+# the exposed particles of the mesh before it. Stopped at step 300 of 349 of
+# the Koshizuka-Oka scene, while the water runs up the far wall: there the
+# rule changes the mesh (a restart that forgot the exposed particles differs
+# from step 301 on; at step 20 of the short dam break it would not).
+pfem_run_control(run_control_free_surface_alpha 300 dam_break_koshizuka_area.prm)
 
 # An output directory that cannot be created: one line naming the entry.
 pfem_expect_failure(step_pfem_unwritable_output "Output/Directory: cannot create '/proc/pfem_test'"

@@ -1,7 +1,8 @@
 #!/bin/sh
 # Run control of the real binary, on the short dam break:
 #  1. a run refuses to write into a directory that holds another run's results;
-#  2. a run stopped after 20 steps (Maximum steps) and continued with --restart
+#  2. a run stopped after STOP_STEP steps (Maximum steps; default 20) and
+#     continued with --restart
 #     gives exactly the time series and summary of the uninterrupted run;
 #  3. progress lines go to stderr (with an ETA); --quiet silences them.
 # Usage: run_control.sh STEP_PFEM SCENE.prm [MORE.prm ...] (in an empty
@@ -9,6 +10,7 @@
 set -e
 binary=$1
 shift # the parameter files: "$@"
+stop=${STOP_STEP:-20}
 fail() { echo "run_control: $*" >&2; exit 1; }
 rm -rf full split quiet
 # (the scene sets Output/Overwrite = true for its own test; the refusal run
@@ -20,7 +22,7 @@ rm -rf full split quiet
 grep -q "ETA" full.err || fail "no progress line with an ETA on stderr"
 
 "$binary" "$@" --set Output/Directory=split --set "Output/Checkpoint interval=7" \
-  --set "Time stepping/Maximum steps=20" > split1.log 2>&1
+  --set "Time stepping/Maximum steps=$stop" > split1.log 2>&1
 if "$binary" "$@" --set Output/Directory=split --set Output/Overwrite=false > refused.log 2> refused.err; then
   fail "a second run wrote into the first run's directory"
 fi
@@ -29,7 +31,7 @@ test "$(wc -l < refused.err)" -eq 1 || fail "refusal is not one line"
 
 "$binary" "$@" --set Output/Directory=split --set "Output/Checkpoint interval=7" \
   --restart > split2.log 2>&1
-grep -q "continued from step 20" split2.log || fail "restart did not start at step 20"
+grep -q "continued from step $stop" split2.log || fail "restart did not start at step $stop"
 cmp full/time_series.csv split/time_series.csv || fail "time series differ after restart"
 grep -v wall_time full/summary.csv > full_summary.csv
 grep -v wall_time split/summary.csv > split_summary.csv

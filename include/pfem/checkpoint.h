@@ -43,8 +43,8 @@ namespace PFEM
     /// rebuilds the same mesh; empty if the mesh is that of the particles.
     std::vector<double> position_at_remesh;
 
-    /// With Remeshing/Free-surface alpha: the ids of the interior material
-    /// particles of the mesh before the last remesh (sorted), which that
+    /// With Remeshing/Free-surface alpha: the ids of the particles that were
+    /// not exposed in the mesh before the last remesh (sorted), which that
     /// remesh used and the continued run uses again.
     std::vector<unsigned int> interior_ids_at_remesh;
   };

@@ -58,10 +58,9 @@ namespace PFEM
    * `exposed` (empty, or one flag per particle) marks the material
    * particles that were on the free surface of the last mesh, and the
    * particles in no triangle of it. A triangle whose three vertices are all
-   * exposed is
-   * new contact across a free surface (a closing gap, a splash landing, a
-   * jet reaching a wall): it is kept only if its circumradius is at most
-   * `exposed_alpha * h`.
+   * exposed is new contact across a free surface (a closing gap, a drop
+   * landing, a jet reaching a dry wall): it is kept only if its
+   * circumradius is at most `exposed_alpha * h`.
    *
    * Boundary edges run with the kept body on their left.
    *
