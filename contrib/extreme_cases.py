@@ -13,7 +13,6 @@ Usage: contrib/extreme_cases.py [--jobs N] [--build DIR] [--out DIR]
 """
 import argparse
 import concurrent.futures
-import csv
 import math
 import os
 import subprocess
@@ -21,6 +20,7 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from benchmark import machine  # noqa: E402
+from validate_columns import read_csv, write_document  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BASE = os.path.join(ROOT, "prm", "column_collapse", "kcl_test01.prm")
@@ -75,11 +75,6 @@ CASES = [
 ]
 
 
-def read_rows(path):
-    with open(path) as f:
-        return list(csv.DictReader(f))
-
-
 def run_case(binary, out, timeout, case):
     name, _, overrides = case
     directory = os.path.join(out, name)
@@ -97,8 +92,8 @@ def run_case(binary, out, timeout, case):
     stderr = result.stderr.strip().splitlines()
     summary_file = os.path.join(directory, "summary.csv")
     if result.returncode == 0 and os.path.exists(summary_file):
-        summary = {r["name"]: r["value"] for r in read_rows(summary_file)}
-        series = read_rows(os.path.join(directory, "time_series.csv"))
+        summary = {r["name"]: r["value"] for r in read_csv(summary_file)}
+        series = read_csv(os.path.join(directory, "time_series.csv"))
         has_nan = any(not math.isfinite(float(v)) for r in series for v in r.values()) or \
             any(not math.isfinite(float(v)) for v in summary.values())
         row.update(outcome="NaN in results" if has_nan else "ran to its end",
@@ -142,9 +137,7 @@ def main():
             name, what, r["outcome"], r.get("steps", ""), r.get("time", ""), r.get("cuts", ""),
             r.get("volume", ""), r.get("particles", ""), r.get("max_velocity", "")))
         print(lines[-1], flush=True)
-    with open(args.table + ".tmp", "w") as f:
-        f.write("\n".join(lines) + "\n")
-    os.replace(args.table + ".tmp", args.table)
+    write_document(lines, args.table)
     bad = [r for r in rows if r["outcome"].startswith(("FAILED", "TIMEOUT", "NaN"))]
     return 1 if bad else 0
 

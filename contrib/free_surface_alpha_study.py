@@ -11,22 +11,16 @@ Usage: contrib/free_surface_alpha_study.py [--build DIR] [--out DIR] [--jobs N]
 """
 import argparse
 import concurrent.futures
-import csv
 import os
 import subprocess
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from benchmark import machine  # noqa: E402
-from validate_columns import write_document  # noqa: E402
+from validate_columns import read_csv, write_document  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCENES = [("7.3 mm", "dam_break_koshizuka_7p3mm.prm"), ("3.65 mm", "dam_break_koshizuka_3p65mm.prm")]
-
-
-def read_csv(path):
-    with open(path) as f:
-        return list(csv.DictReader(f))
 
 
 def run(binary, out, scene, value):
