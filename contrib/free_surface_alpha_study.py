@@ -7,7 +7,7 @@ doc/free_surface_alpha.md: the final area change, its largest value over the
 run, steps, step cuts, the largest speed and the most isolated particles.
 
 Usage: contrib/free_surface_alpha_study.py [--build DIR] [--out DIR] [--jobs N]
-                                           [--values 0,0.6,0.7,0.75,0.8,0.9]
+                                           [--values 0,0.1,0.3,0.6,0.7,0.75,0.8,0.9]
 """
 import argparse
 import concurrent.futures
@@ -49,7 +49,7 @@ def main():
     parser.add_argument("--build", default=os.path.join(ROOT, "build"))
     parser.add_argument("--out", default=os.path.join(ROOT, "runs", "free_surface_alpha"))
     parser.add_argument("--jobs", type=int, default=os.cpu_count())
-    parser.add_argument("--values", default="0,0.6,0.7,0.75,0.8,0.9")
+    parser.add_argument("--values", default="0,0.1,0.3,0.6,0.7,0.75,0.8,0.9")
     args = parser.parse_args()
     values = args.values.split(",")
     binary = os.path.join(args.build, "step-pfem")
