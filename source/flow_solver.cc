@@ -203,6 +203,39 @@ namespace PFEM
       std::deque<Vector<double>> image_differences;
     };
 
+
+
+    /**
+     * The viscous form 2 mu (d(v):d(w) - div v div w / 3) on the velocity
+     * DoFs of a cell whose n base functions have gradients G: add(i, j,
+     * entry) for each pair of cell DoFs, where u[c * n + a] is the DoF of
+     * component c and base function a. Symmetric: computed for b <= a and
+     * mirrored.
+     */
+    template <int dim, typename Gradients, typename AddEntry>
+    void
+    for_each_viscous_entry(const unsigned int               n,
+                           const Gradients                 &G,
+                           const std::vector<unsigned int> &u,
+                           const double                     mu,
+                           AddEntry                       &&add)
+    {
+      for (unsigned int a = 0; a < n; ++a)
+        for (unsigned int b = 0; b <= a; ++b)
+          {
+            const double laplacian = mu * (G[a] * G[b]);
+            for (unsigned int c = 0; c < dim; ++c)
+              for (unsigned int d = 0; d < dim; ++d)
+                {
+                  const double entry =
+                    mu * (G[a][d] * G[b][c] - (2. / 3.) * G[a][c] * G[b][d]) +
+                    (c == d ? laplacian : 0.);
+                  add(u[c * n + a], u[d * n + b], entry);
+                  if (b != a)
+                    add(u[d * n + b], u[c * n + a], entry);
+                }
+          }
+    }
   } // namespace
 
 
@@ -506,13 +539,25 @@ namespace PFEM
                                 const unsigned int    cell_index,
                                 double               *strain_rate) const
   {
+    const double rate = effective_strain_rate(velocity_gradient);
+    if (strain_rate != nullptr)
+      *strain_rate = rate;
+    return viscosity_for(rate, pressure, cell_index);
+  }
+
+
+
+  template <int dim>
+  double
+  FlowSolver<dim>::viscosity_for(const double       strain_rate,
+                                 const double       pressure,
+                                 const unsigned int cell_index) const
+  {
     RheologyInput input;
     input.pressure    = pressure;
-    input.strain_rate = effective_strain_rate(velocity_gradient);
+    input.strain_rate = strain_rate;
     if (!cell_accumulated_strain.empty())
       input.accumulated_strain = cell_accumulated_strain[cell_index];
-    if (strain_rate != nullptr)
-      *strain_rate = input.strain_rate;
     return rheology.evaluate(input).viscosity;
   }
 
@@ -619,22 +664,10 @@ namespace PFEM
     const auto         &Gp     = scratch.pressure_grad;
     const double        mu     = viscosity_weight;
 
-    // 2 mu (d(v):d(w) - div v div w / 3), symmetric: fill b <= a, mirror.
-    for (unsigned int a = 0; a < n_v; ++a)
-      for (unsigned int b = 0; b <= a; ++b)
-        {
-          const double laplacian = mu * (Gv[a] * Gv[b]);
-          for (unsigned int c = 0; c < dim; ++c)
-            for (unsigned int d = 0; d < dim; ++d)
-              {
-                const double entry =
-                  mu * (Gv[a][d] * Gv[b][c] - (2. / 3.) * Gv[a][c] * Gv[b][d]) +
-                  (c == d ? laplacian : 0.);
-                matrix(u[c * n_v + a], u[d * n_v + b]) += entry;
-                if (b != a)
-                  matrix(u[d * n_v + b], u[c * n_v + a]) += entry;
-              }
-        }
+    for_each_viscous_entry<dim>(
+      n_v, Gv, u, mu, [&matrix](const unsigned int i, const unsigned int j, const double entry) {
+        matrix(i, j) += entry;
+      });
 
     // PSPG: -tau grad p . grad q
     if (stabilisation_weight != 0.)
@@ -806,17 +839,18 @@ namespace PFEM
 
 
   template <int dim>
-  void
-  FlowSolver<dim>::assemble_linear_cell(const unsigned int cell_index)
+  double
+  FlowSolver<dim>::linear_cell_viscosity_integral(const unsigned int cell_index,
+                                                  double            &measure) const
   {
     const LinearCell  &data = linear_cells[cell_index];
     const unsigned int n_q  = quadrature.size();
     const double      *JxW  = &linear_cell_JxW[cell_index * n_q];
-    std::copy(data.dofs.begin(), data.dofs.end(), scratch.dof_indices.begin());
 
     // The viscosity at the quadrature points, as evaluate_rheology() would
     // compute it, with the cell's constant gradients.
-    double viscosity_integral = 0., measure = 0.;
+    double viscosity_integral = 0.;
+    measure                   = 0.;
     if (rheology.is_linear())
       for (unsigned int q = 0; q < n_q; ++q)
         {
@@ -825,32 +859,138 @@ namespace PFEM
         }
     else
       {
-        Tensor<2, dim> velocity_gradient;
+        // The velocity gradient and strain rate are constant on the cell.
+        Tensor<2, dim>                             velocity_gradient;
+        std::array<double, LinearCell::n>          nodal_pressure;
+        std::array<unsigned int, LinearCell::n>    pressure_function;
+        unsigned int                               n_pressure = 0;
         for (unsigned int i = 0; i < data.dofs.size(); ++i)
           if (scratch.dof_component[i] < dim)
             velocity_gradient[scratch.dof_component[i]] +=
               current_values[data.dofs[i]] * data.gradient[dof_base_function[i]];
+          else
+            {
+              nodal_pressure[n_pressure]      = current_values[data.dofs[i]];
+              pressure_function[n_pressure++] = dof_base_function[i];
+            }
+        const double strain_rate = effective_strain_rate(velocity_gradient);
         for (unsigned int q = 0; q < n_q; ++q)
           {
             double pressure = 0.;
-            for (unsigned int i = 0; i < data.dofs.size(); ++i)
-              if (scratch.dof_component[i] == dim)
-                pressure +=
-                  current_values[data.dofs[i]] * linear_shape_values(q, dof_base_function[i]);
-            viscosity_integral +=
-              viscosity_at(velocity_gradient, pressure, cell_index) * JxW[q];
+            for (unsigned int k = 0; k < n_pressure; ++k)
+              pressure += nodal_pressure[k] * linear_shape_values(q, pressure_function[k]);
+            viscosity_integral += viscosity_for(strain_rate, pressure, cell_index) * JxW[q];
             measure += JxW[q];
           }
       }
     if (!std::isfinite(viscosity_integral))
       throw NumericalFailure("the rheology gave a non-finite viscosity");
-    const double tau = step_stabilisation_parameter(cell_index,
+    return viscosity_integral;
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::assemble_linear_cell(const unsigned int cell_index)
+  {
+    const LinearCell &data = linear_cells[cell_index];
+    std::copy(data.dofs.begin(), data.dofs.end(), scratch.dof_indices.begin());
+    double       measure            = 0.;
+    const double viscosity_integral = linear_cell_viscosity_integral(cell_index, measure);
+    const double tau                = step_stabilisation_parameter(cell_index,
                                                     data.longest_edge,
                                                     viscosity_integral / measure);
-
     scratch.matrix = 0.;
     scratch.rhs    = 0.;
     add_linear_element_terms(data, viscosity_integral, measure, tau);
+  }
+
+
+
+  template <int dim>
+  bool
+  FlowSolver<dim>::reassembles_viscous_part_only() const
+  {
+    return parameters.reassemble_viscous_only && parameters.lag_stabilisation &&
+           velocity_degree(parameters.discretisation) == 1 && !rheology.is_linear();
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::assemble_linear_system_by_parts(const SystemArrays &arrays)
+  {
+    const unsigned int n_cells = linear_cells.size();
+    const std::size_t  n_dofs  = dof_handler.n_dofs();
+    const std::size_t  n_entries = arrays.row_start[n_dofs];
+    if (first_iteration)
+      {
+        // Every term but the viscous block, with tau_K of this iterate.
+        cell_viscosity_integral.resize(n_cells);
+        for (unsigned int c = 0; c < n_cells; ++c)
+          {
+            const LinearCell &data = linear_cells[c];
+            std::copy(data.dofs.begin(), data.dofs.end(), scratch.dof_indices.begin());
+            double measure            = 0.;
+            cell_viscosity_integral[c] = linear_cell_viscosity_integral(c, measure);
+            const double tau           = step_stabilisation_parameter(
+              c, data.longest_edge, cell_viscosity_integral[c] / measure);
+            scratch.matrix = 0.;
+            scratch.rhs    = 0.;
+            add_linear_element_terms(data, /*viscosity_integral=*/0., measure, tau);
+            add_cell_to_system(c, data.has_constrained_dof, arrays);
+          }
+        fixed_matrix_values.assign(arrays.value, arrays.value + n_entries);
+        fixed_rhs_values.assign(arrays.rhs, arrays.rhs + n_dofs);
+      }
+    else
+      {
+        std::copy(fixed_matrix_values.begin(), fixed_matrix_values.end(), arrays.value);
+        std::copy(fixed_rhs_values.begin(), fixed_rhs_values.end(), arrays.rhs);
+        double measure = 0.;
+        for (unsigned int c = 0; c < n_cells; ++c)
+          cell_viscosity_integral[c] = linear_cell_viscosity_integral(c, measure);
+      }
+    for (unsigned int c = 0; c < n_cells; ++c)
+      add_linear_viscous_block(c, cell_viscosity_integral[c], arrays);
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::add_linear_viscous_block(const unsigned int  cell_index,
+                                            const double        viscosity_integral,
+                                            const SystemArrays &arrays)
+  {
+    constexpr unsigned int n    = LinearCell::n;
+    const LinearCell      &data = linear_cells[cell_index];
+    if (data.has_constrained_dof)
+      {
+        // Wall cells: condensed like the other terms.
+        std::copy(data.dofs.begin(), data.dofs.end(), scratch.dof_indices.begin());
+        scratch.matrix = 0.;
+        scratch.rhs    = 0.;
+        for (unsigned int a = 0; a < n; ++a)
+          scratch.velocity_grad[a] = data.gradient[a];
+        add_gradient_terms(viscosity_integral, 0.);
+        add_cell_to_system(cell_index, true, arrays);
+        return;
+      }
+    constexpr unsigned int n_dofs = n * (dim + 1);
+    const int *position = &cell_entry_positions[std::size_t(cell_index) * n_dofs * n_dofs];
+    double    *value    = arrays.value;
+    for_each_viscous_entry<dim>(n,
+                                data.gradient,
+                                scratch.velocity_dof,
+                                viscosity_integral,
+                                [position, value](const unsigned int i,
+                                                  const unsigned int j,
+                                                  const double       entry) {
+                                  value[position[i * n_dofs + j]] += entry;
+                                });
   }
 
 
@@ -909,19 +1049,26 @@ namespace PFEM
   void
   FlowSolver<dim>::assemble_system()
   {
-    system_matrix = 0.;
-    system_rhs    = 0.;
+    // A later iteration by parts overwrites the values with the stored ones.
+    if (first_iteration || !reassembles_viscous_part_only())
+      {
+        system_matrix = 0.;
+        system_rhs    = 0.;
+      }
 
     const SystemArrays arrays = system_arrays();
     if (velocity_degree(parameters.discretisation) == 1)
       {
         if (first_iteration)
           compute_linear_cells();
-        for (unsigned int c = 0; c < linear_cells.size(); ++c)
-          {
-            assemble_linear_cell(c);
-            add_cell_to_system(c, linear_cells[c].has_constrained_dof, arrays);
-          }
+        if (reassembles_viscous_part_only())
+          assemble_linear_system_by_parts(arrays);
+        else
+          for (unsigned int c = 0; c < linear_cells.size(); ++c)
+            {
+              assemble_linear_cell(c);
+              add_cell_to_system(c, linear_cells[c].has_constrained_dof, arrays);
+            }
         system_matrix.compress(VectorOperation::add);
         system_rhs.compress(VectorOperation::add);
         return;
@@ -986,6 +1133,19 @@ namespace PFEM
                   identity(system_rhs.trilinos_vector().Map()),
                 ExcMessage("the system is not serial"));
     return arrays;
+  }
+
+
+
+  template <int dim>
+  bool
+  FlowSolver<dim>::system_is_finite()
+  {
+    const SystemArrays arrays = system_arrays();
+    const int          n      = dof_handler.n_dofs();
+    const auto finite = [](const double value) { return std::isfinite(value); };
+    return std::all_of(arrays.value, arrays.value + arrays.row_start[n], finite) &&
+           std::all_of(arrays.rhs, arrays.rhs + n, finite);
   }
 
 
@@ -1519,8 +1679,7 @@ namespace PFEM
                              std::to_string(k) + ")";
             return report;
           }
-        if (!std::isfinite(system_matrix.frobenius_norm()) ||
-            !std::isfinite(system_rhs.l2_norm()))
+        if (!system_is_finite())
           {
             report.failure = "the assembled system contains NaN or infinite "
                              "values (viscosity or data; Picard iteration " +

@@ -384,6 +384,16 @@ namespace PFEM
                         "vanishes (tension near the free surface) the "
                         "iteration then cycles instead of converging, and "
                         "tall columns stall at start-up (doc/results.md).");
+      prm.declare_entry("Reassemble viscous part only",
+                        "true",
+                        Patterns::Bool(),
+                        "P1-P1 with Lag stabilisation = true and a nonlinear "
+                        "rheology: only the viscous block depends on the "
+                        "iterate. true: the first Picard iteration of a solve "
+                        "stores the other terms, the later ones add the new "
+                        "viscous block to that copy (the same system up to "
+                        "round-off, faster). false: every iteration assembles "
+                        "every term.");
       prm.declare_entry("Nonlinear tolerance",
                         "1e-4",
                         Patterns::Double(0.),
@@ -611,6 +621,7 @@ namespace PFEM
     solver.pspg_inertia_constant    = prm.get_double("PSPG inertia constant");
     solver.pspg_inertia_residual    = prm.get_bool("PSPG inertia residual");
     solver.lag_stabilisation        = prm.get_bool("Lag stabilisation");
+    solver.reassemble_viscous_only  = prm.get_bool("Reassemble viscous part only");
     solver.nonlinear_tolerance      = prm.get_double("Nonlinear tolerance");
     solver.max_nonlinear_iterations = prm.get_integer("Maximum nonlinear iterations");
     solver.anderson_acceleration    = prm.get("Nonlinear solver") == "Anderson";

@@ -11,7 +11,8 @@
 // slowly, so its error is well above its 1e-8 step tolerance), close to the
 // exact one, and Anderson in fewer iterations. The other symmetric solver
 // paths (Eigen_LDLT, and the reuse of a factor as a BiCGSTAB
-// preconditioner) must reach the same solution.
+// preconditioner) must reach the same solution, and so must the assembly of
+// every term in every iteration instead of the viscous block alone.
 
 #include <deal.II/base/function.h>
 
@@ -70,7 +71,8 @@ namespace
   Result
   solve_channel(const bool anderson,
                 const std::string &package = "Supernodal_LDLT",
-                const bool         reuse_factorisation = false)
+                const bool         reuse_factorisation = false,
+                const bool         reassemble_viscous_only = true)
   {
     Triangulation<dim> triangulation;
     GridGenerator::subdivided_hyper_rectangle_with_simplices(
@@ -83,6 +85,7 @@ namespace
     parameters.anderson_acceleration    = anderson;
     parameters.direct_solver_package    = package;
     parameters.reuse_factorisation      = reuse_factorisation;
+    parameters.reassemble_viscous_only  = reassemble_viscous_only;
 
     Regularisation regularisation;
     regularisation.min_strain_rate = 1e-3;
@@ -180,5 +183,14 @@ main(int argc, char **argv)
           << PFEMTests::check(reuse.report.converged && reuse_eigen.report.converged &&
                               relative_change(reuse) < 1e-6 &&
                               relative_change(reuse_eigen) < 1e-6)
+          << std::endl;
+
+  // Reassembling every term (the stored fixed terms plus the viscous block
+  // are the same system up to round-off): the same iterations and solution.
+  const Result full_assembly = solve_channel(true, "Supernodal_LDLT", false, false);
+  deallog << "Full reassembly: same iterations, agrees to 1e-10: "
+          << PFEMTests::check(full_assembly.report.nonlinear_iterations ==
+                                anderson.report.nonlinear_iterations &&
+                              relative_change(full_assembly) < 1e-10)
           << std::endl;
 }

@@ -223,6 +223,12 @@ namespace PFEM
                  const unsigned int    cell_index,
                  double               *strain_rate = nullptr) const;
 
+    /// The same from the effective strain rate.
+    double
+    viscosity_for(const double       strain_rate,
+                  const double       pressure,
+                  const unsigned int cell_index) const;
+
     /// PSPG parameter tau_K of a cell with longest edge h (0 for
     /// Taylor-Hood).
     double
@@ -283,6 +289,16 @@ namespace PFEM
     void
     assemble_linear_cell(const unsigned int cell_index);
 
+    /// The integral of the viscosity over P1-P1 cell cell_index, from the
+    /// iterate; its measure in `measure`.
+    double
+    linear_cell_viscosity_integral(const unsigned int cell_index, double &measure) const;
+
+    /// Whether the later Picard iterations re-add only the viscous block
+    /// (Flow solver/Reassemble viscous part only, and it applies).
+    bool
+    reassembles_viscous_part_only() const;
+
     /// All terms of a P1-P1 cell, from integrated weights.
     void
     add_linear_element_terms(const LinearCell &cell,
@@ -318,6 +334,11 @@ namespace PFEM
     SystemArrays
     system_arrays();
 
+    /// Whether every entry of the assembled matrix and right-hand side is
+    /// finite.
+    bool
+    system_is_finite();
+
     /// Whether the rows of system_matrix are sorted (found once per mesh).
     std::optional<bool> rows_sorted;
 
@@ -327,6 +348,19 @@ namespace PFEM
     add_cell_to_system(const unsigned int  cell_index,
                        const bool          has_constrained_dof,
                        const SystemArrays &arrays);
+
+    /// P1-P1 assembly in two parts: the first iteration of a solve stores
+    /// every term but the viscous block (fixed over the iterations when
+    /// tau_K is lagged); each iteration adds the iterate's viscous block to
+    /// that copy.
+    void
+    assemble_linear_system_by_parts(const SystemArrays &arrays);
+
+    /// Add 2 mu_K times the viscous block of P1-P1 cell cell_index.
+    void
+    add_linear_viscous_block(const unsigned int  cell_index,
+                             const double        viscosity_integral,
+                             const SystemArrays &arrays);
 
     /// Where each entry of the cell matrix goes in the CSR values (found
     /// once per mesh). `constrained` flags the local DoFs (nullptr: none);
@@ -382,6 +416,13 @@ namespace PFEM
 
     /// tau_K of each cell, from the first iteration of the solve.
     std::vector<double> lagged_stabilisation;
+
+    /// assemble_linear_system_by_parts(): the system without its viscous
+    /// block (CSR values, right-hand side) and each cell's viscosity
+    /// integral.
+    std::vector<double> fixed_matrix_values;
+    std::vector<double> fixed_rhs_values;
+    std::vector<double> cell_viscosity_integral;
 
     /// Mean accumulated strain of each cell's vertices (empty: zero).
     std::vector<double> cell_accumulated_strain;

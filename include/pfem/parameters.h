@@ -151,6 +151,7 @@ namespace PFEM
       double           pspg_inertia_constant;
       bool             pspg_inertia_residual; ///< rho/dt (v - v_n) in R
       bool             lag_stabilisation; ///< tau_K from the step's first iterate
+      bool             reassemble_viscous_only; ///< later iterations: see parameters.cc
       double           nonlinear_tolerance;
       unsigned int     max_nonlinear_iterations;
       bool             anderson_acceleration; ///< else plain Picard
