@@ -26,6 +26,7 @@
 #include <algorithm>
 #include <cmath>
 #include <deque>
+#include <numeric>
 #include <sstream>
 
 namespace PFEM
@@ -348,6 +349,7 @@ namespace PFEM
     dof_handler.distribute_dofs(fe);
     lagged_stabilisation.assign(triangulation.n_active_cells(), 0.);
     rows_sorted.reset();
+    diagonal_positions.clear();
     cell_entry_positions.assign(std::size_t(triangulation.n_active_cells()) *
                                   fe.n_dofs_per_cell() * fe.n_dofs_per_cell(),
                                 unset_position);
@@ -1225,21 +1227,38 @@ namespace PFEM
   {
     const std::vector<types::global_dof_index> &dofs = scratch.dof_indices;
     const int n = dofs.size();
+    // The cell's columns in ascending order: in a sorted row, one forward
+    // sweep then finds them all.
+    std::array<int, max_dofs_per_cell> by_column;
+    std::iota(by_column.begin(), by_column.begin() + n, 0);
+    std::sort(by_column.begin(), by_column.begin() + n, [&dofs](const int a, const int b) {
+      return dofs[a] < dofs[b];
+    });
     for (int i = 0; i < n; ++i)
-      for (int j = 0; j < n; ++j)
-        {
-          const bool kept =
-            constrained == nullptr || i == j || !(constrained[i] || constrained[j]);
-          if (!kept)
-            {
-              position[i * n + j] = absent_position;
-              continue;
-            }
-          const int *entry = arrays.find(dofs[i], dofs[j]);
-          AssertThrow(entry != nullptr,
-                      ExcMessage("cell entry missing from the sparsity pattern"));
-          position[i * n + j] = entry - arrays.column;
-        }
+      {
+        const int *entry = arrays.column + arrays.row_start[dofs[i]];
+        const int *end   = arrays.column + arrays.row_start[dofs[i] + 1];
+        for (int k = 0; k < n; ++k)
+          {
+            const int  j = by_column[k];
+            const bool kept =
+              constrained == nullptr || i == j || !(constrained[i] || constrained[j]);
+            if (!kept)
+              {
+                position[i * n + j] = absent_position;
+                continue;
+              }
+            const int col = dofs[j];
+            if (arrays.sorted)
+              while (entry != end && *entry < col)
+                ++entry;
+            else
+              entry = arrays.find(dofs[i], col);
+            AssertThrow(entry != nullptr && entry != end && *entry == col,
+                        ExcMessage("cell entry missing from the sparsity pattern"));
+            position[i * n + j] = entry - arrays.column;
+          }
+      }
   }
 
 
@@ -1258,10 +1277,19 @@ namespace PFEM
     const int          n       = is_velocity_dof.size();
     if (recompute_scaling)
       {
+        if (diagonal_positions.empty())
+          {
+            diagonal_positions.resize(n);
+            for (int row = 0; row < n; ++row)
+              {
+                const int *entry        = arrays.find(row, row);
+                diagonal_positions[row] = entry ? entry - arrays.column : absent_position;
+              }
+          }
         std::vector<double> diagonal(n, 0.);
         for (int row = 0; row < n; ++row)
-          if (const int *entry = arrays.find(row, row))
-            diagonal[row] = arrays.value[entry - arrays.column];
+          if (diagonal_positions[row] != absent_position)
+            diagonal[row] = arrays.value[diagonal_positions[row]];
 
         for (int row = 0; row < n; ++row)
           {

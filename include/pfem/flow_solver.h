@@ -342,6 +342,10 @@ namespace PFEM
     /// Whether the rows of system_matrix are sorted (found once per mesh).
     std::optional<bool> rows_sorted;
 
+    /// Where each row's diagonal entry lies in the CSR values
+    /// (absent_position: not stored), found once per mesh.
+    std::vector<int> diagonal_positions;
+
     /// Add the cell matrix and right-hand side (local DoFs in
     /// scratch.dof_indices) to the system.
     void
