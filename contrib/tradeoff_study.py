@@ -2,7 +2,8 @@
 """The speed-accuracy trade: one scene over the knobs that trade one for the other.
 
 Around a base point, every knob is varied one at a time (spacing, dt_max,
-discretisation, nonlinear tolerance, alpha, nonlinear solver, regularisation;
+discretisation, nonlinear tolerance, alpha, nonlinear solver, regularisation,
+remesh displacement, free-surface alpha;
 --grid full takes their product instead). Each run writes one row of
 <out>/tradeoff.csv: wall time, steps, nonlinear iterations, l_inf, h_inf, the
 profile difference to the reference run (the finest point of the grid: the
@@ -49,6 +50,7 @@ def knobs(spacings, quick):
         ("eps_min", "Material/Viscosity regularisation/Minimum strain rate",
          ["1e-4", "1e-3", "1e-2"], "1e-3"),
         ("remesh", "Remeshing/Remesh displacement", ["0", "0.1", "0.25", "0.5"], "0"),
+        ("fs_alpha", "Remeshing/Free-surface alpha", ["0", "0.75"], "0"),
     ]
     if quick:
         all_knobs = [k for k in all_knobs if k[0] not in ("discretisation", "eps_min")]
@@ -80,7 +82,7 @@ def grid(all_knobs, full):
 
 # Knobs added after the first studies: at these values they are left out of
 # the run labels, so that the runs made before them are still found.
-UNLABELLED_DEFAULTS = {"remesh": "0"}
+UNLABELLED_DEFAULTS = {"remesh": "0", "fs_alpha": "0"}
 
 
 def label(point):
