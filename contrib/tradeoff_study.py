@@ -3,7 +3,7 @@
 
 Around a base point, every knob is varied one at a time (spacing, dt_max,
 discretisation, nonlinear tolerance, alpha, nonlinear solver, regularisation,
-remesh displacement, free-surface alpha;
+remesh displacement, free-surface alpha, nonlinear velocity scale;
 --grid full takes their product instead). Each run writes one row of
 <out>/tradeoff.csv: wall time, steps, nonlinear iterations, l_inf, h_inf, the
 profile difference to the reference run (the finest point of the grid: the
@@ -51,6 +51,7 @@ def knobs(spacings, quick):
          ["1e-4", "1e-3", "1e-2"], "1e-3"),
         ("remesh", "Remeshing/Remesh displacement", ["0", "0.1", "0.25", "0.5"], "0"),
         ("fs_alpha", "Remeshing/Free-surface alpha", ["0", "0.75"], "0"),
+        ("v_scale", "Flow solver/Nonlinear velocity scale", ["0", "1e-3", "1e-2"], "0"),
     ]
     if quick:
         all_knobs = [k for k in all_knobs if k[0] not in ("discretisation", "eps_min")]
@@ -82,7 +83,7 @@ def grid(all_knobs, full):
 
 # Knobs added after the first studies: at these values they are left out of
 # the run labels, so that the runs made before them are still found.
-UNLABELLED_DEFAULTS = {"remesh": "0", "fs_alpha": "0"}
+UNLABELLED_DEFAULTS = {"remesh": "0", "fs_alpha": "0", "v_scale": "0"}
 
 
 def label(point):

@@ -1634,17 +1634,21 @@ namespace PFEM
     const Vector<double> &old_values,
     const Vector<double> &new_values) const
   {
-    double change_squared = 0., norm_squared = 0.;
+    double       change_squared = 0., norm_squared = 0.;
+    unsigned int n_velocity     = 0;
     for (unsigned int i = 0; i < new_values.size(); ++i)
       if (is_velocity_dof[i])
         {
           const double difference = new_values[i] - old_values[i];
           change_squared += difference * difference;
           norm_squared += new_values[i] * new_values[i];
+          ++n_velocity;
         }
     if (change_squared == 0.)
       return 0.;
-    return std::sqrt(change_squared / norm_squared);
+    // The floor: n times the squared velocity scale (an RMS velocity).
+    const double scale = parameters.nonlinear_velocity_scale;
+    return std::sqrt(change_squared / std::max(norm_squared, n_velocity * scale * scale));
   }
 
 

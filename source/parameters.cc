@@ -399,6 +399,16 @@ namespace PFEM
                         Patterns::Double(0.),
                         "Relative change of the solution at which the Picard "
                         "iteration on the viscosity stops.");
+      prm.declare_entry("Nonlinear velocity scale",
+                        "0",
+                        Patterns::Double(0.),
+                        "[m/s] Floor of the velocity norm in the Picard stopping "
+                        "test: the iteration stops when the RMS change of the "
+                        "velocity DoFs is at most Nonlinear tolerance times "
+                        "max(their RMS value, this scale). 0: purely relative. A "
+                        "scale well below the flow's velocities stops the "
+                        "iterations early only where everything is nearly at "
+                        "rest, where the relative change is noise.");
       prm.declare_entry("Maximum nonlinear iterations",
                         "50",
                         Patterns::Integer(1),
@@ -623,6 +633,7 @@ namespace PFEM
     solver.lag_stabilisation        = prm.get_bool("Lag stabilisation");
     solver.reassemble_viscous_only  = prm.get_bool("Reassemble viscous part only");
     solver.nonlinear_tolerance      = prm.get_double("Nonlinear tolerance");
+    solver.nonlinear_velocity_scale = prm.get_double("Nonlinear velocity scale");
     solver.max_nonlinear_iterations = prm.get_integer("Maximum nonlinear iterations");
     solver.anderson_acceleration    = prm.get("Nonlinear solver") == "Anderson";
     solver.anderson_depth           = prm.get_integer("Anderson depth");

@@ -12,7 +12,9 @@
 // exact one, and Anderson in fewer iterations. The other symmetric solver
 // paths (Eigen_LDLT, and the reuse of a factor as a BiCGSTAB
 // preconditioner) must reach the same solution, and so must the assembly of
-// every term in every iteration instead of the viscous block alone.
+// every term in every iteration instead of the viscous block alone. A
+// velocity scale far below the flow's (RMS 0.05) leaves the iteration
+// unchanged; one far above it stops it earlier.
 
 #include <deal.II/base/function.h>
 
@@ -72,7 +74,8 @@ namespace
   solve_channel(const bool anderson,
                 const std::string &package = "Supernodal_LDLT",
                 const bool         reuse_factorisation = false,
-                const bool         reassemble_viscous_only = true)
+                const bool         reassemble_viscous_only = true,
+                const double       velocity_scale          = 0.)
   {
     Triangulation<dim> triangulation;
     GridGenerator::subdivided_hyper_rectangle_with_simplices(
@@ -86,6 +89,7 @@ namespace
     parameters.direct_solver_package    = package;
     parameters.reuse_factorisation      = reuse_factorisation;
     parameters.reassemble_viscous_only  = reassemble_viscous_only;
+    parameters.nonlinear_velocity_scale = velocity_scale;
 
     Regularisation regularisation;
     regularisation.min_strain_rate = 1e-3;
@@ -192,5 +196,18 @@ main(int argc, char **argv)
           << PFEMTests::check(full_assembly.report.nonlinear_iterations ==
                                 anderson.report.nonlinear_iterations &&
                               relative_change(full_assembly) < 1e-10)
+          << std::endl;
+
+  // The floor of the velocity norm in the stopping test.
+  const Result small_scale = solve_channel(true, "Supernodal_LDLT", false, true, 1e-6);
+  const Result large_scale = solve_channel(true, "Supernodal_LDLT", false, true, 100.);
+  deallog << "Velocity scale 1e-6 m/s: same iterations: "
+          << PFEMTests::check(small_scale.report.nonlinear_iterations ==
+                              anderson.report.nonlinear_iterations)
+          << std::endl;
+  deallog << "Velocity scale 100 m/s: converged in fewer iterations: "
+          << PFEMTests::check(large_scale.report.converged &&
+                              large_scale.report.nonlinear_iterations <
+                                anderson.report.nonlinear_iterations)
           << std::endl;
 }

@@ -383,7 +383,8 @@ namespace PFEM
     void
     equilibrate_system(const bool recompute_scaling);
 
-    /// ||v_new - v_old|| / ||v_new|| over the velocity DoFs.
+    /// ||v_new - v_old|| / ||v_new|| over the velocity DoFs, the norm floored
+    /// by Flow solver/Nonlinear velocity scale.
     double
     relative_velocity_change(const Vector<double> &old_values,
                              const Vector<double> &new_values) const;

@@ -153,6 +153,7 @@ namespace PFEM
       bool             lag_stabilisation; ///< tau_K from the step's first iterate
       bool             reassemble_viscous_only; ///< later iterations: see parameters.cc
       double           nonlinear_tolerance;
+      double           nonlinear_velocity_scale; ///< [m/s] floor of the norm in the test
       unsigned int     max_nonlinear_iterations;
       bool             anderson_acceleration; ///< else plain Picard
       unsigned int     anderson_depth;        ///< iterates kept by Anderson
