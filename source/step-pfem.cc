@@ -151,6 +151,8 @@ namespace PFEM
     void
     check_area_change() const;
     double
+    area_without_door() const;
+    double
     max_displacement() const;
     double
     hydrostatic_pressure_error() const;
@@ -745,6 +747,27 @@ namespace PFEM
   }
 
 
+  // The first mesh of a scene with a lifted door also covers the strip
+  // between the column and the door. The strip goes with the door, so the
+  // area the volume change refers to leaves out the cells at the door.
+  double
+  PFEMProblem::area_without_door() const
+  {
+    double area = 0.;
+    for (const auto &cell : mesh.triangulation.active_cell_iterators())
+      {
+        bool at_door = false;
+        for (const unsigned int v : cell->vertex_indices())
+          at_door = at_door ||
+                    particles.is_moving_wall(mesh.particle_of_vertex[cell->vertex_index(v)]);
+        if (!at_door)
+          area += cell->measure();
+      }
+    return area;
+  }
+
+
+
   // Quasi-incompressible material keeps its area; a large change means the
   // solution broke down (particles flung apart, an alpha shape spanning the
   // gaps), and the results after it mean nothing.
@@ -1138,12 +1161,14 @@ namespace PFEM
       position_at_remesh = particles.position;
     remesh(position_at_remesh);
     if (!options.restart)
-      initial_area = mesh.area;
+      initial_area = area_without_door();
     start_simulated_time = time;
     std::cout << "pfem: " << particles.n_material() << " material and "
               << particles.size() - particles.n_material() << " wall particles, "
               << mesh.triangulation.n_active_cells() << " cells, area " << mesh.area
               << " m^2";
+    if (initial_area != mesh.area)
+      std::cout << " (" << initial_area << " m^2 without the cells at the door)";
     if (options.restart)
       std::cout << ", continued from step " << step << " at t = " << time << " s";
     std::cout << std::endl;
