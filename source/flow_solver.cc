@@ -862,10 +862,10 @@ namespace PFEM
     else
       {
         // The velocity gradient and strain rate are constant on the cell.
-        Tensor<2, dim>                             velocity_gradient;
-        std::array<double, LinearCell::n>          nodal_pressure;
-        std::array<unsigned int, LinearCell::n>    pressure_function;
-        unsigned int                               n_pressure = 0;
+        Tensor<2, dim>                          velocity_gradient;
+        std::array<double, LinearCell::n>       nodal_pressure;
+        std::array<unsigned int, LinearCell::n> pressure_function;
+        unsigned int                            n_pressure = 0;
         for (unsigned int i = 0; i < data.dofs.size(); ++i)
           if (scratch.dof_component[i] < dim)
             velocity_gradient[scratch.dof_component[i]] +=
@@ -924,8 +924,8 @@ namespace PFEM
   void
   FlowSolver<dim>::assemble_linear_system_by_parts(const SystemArrays &arrays)
   {
-    const unsigned int n_cells = linear_cells.size();
-    const std::size_t  n_dofs  = dof_handler.n_dofs();
+    const unsigned int n_cells   = linear_cells.size();
+    const std::size_t  n_dofs    = dof_handler.n_dofs();
     const std::size_t  n_entries = arrays.row_start[n_dofs];
     if (first_iteration)
       {
@@ -935,7 +935,7 @@ namespace PFEM
           {
             const LinearCell &data = linear_cells[c];
             std::copy(data.dofs.begin(), data.dofs.end(), scratch.dof_indices.begin());
-            double measure            = 0.;
+            double measure             = 0.;
             cell_viscosity_integral[c] = linear_cell_viscosity_integral(c, measure);
             const double tau           = step_stabilisation_parameter(
               c, data.longest_edge, cell_viscosity_integral[c] / measure);
