@@ -13,7 +13,10 @@ PNG of wall time against error with the Pareto front marked.
 
 Usage: contrib/tradeoff_study.py SCENE.prm [--jobs N] [--build DIR] [--out DIR]
            [--spacings 3e-3,1.5e-3,0.75e-3] [--extra-spacings 0.75e-3] [--quick]
+           [--vary KNOB,...]
 --quick: a coarse demonstration grid (spacings 5 and 3 mm) that runs in minutes.
+--vary: vary only the named knobs (with the base point and the reference run);
+the table and figure then get the knob names as a suffix.
 """
 import argparse
 import csv
@@ -62,9 +65,9 @@ def base_point(all_knobs):
     return {name: b for name, _, _, b in all_knobs}
 
 
-def grid(all_knobs, full):
+def grid(all_knobs, full, vary=None):
     """The runs, and the reference: the base point with the smallest spacing,
-    time step and tolerance of the grid."""
+    time step and tolerance of the grid. vary: the knobs to vary (None: all)."""
     base = base_point(all_knobs)
     points = []
     if full:
@@ -73,7 +76,8 @@ def grid(all_knobs, full):
     else:
         points.append(dict(base))
         for name, _, values, b in all_knobs:
-            points += [dict(base, **{name: v}) for v in values if v != b]
+            if vary is None or name in vary:
+                points += [dict(base, **{name: v}) for v in values if v != b]
     finest = dict(base, **{name: min(values, key=float) for name, _, values, _ in all_knobs
                            if name in ("h", "dt_max", "tolerance")})
     if finest not in points:
@@ -131,6 +135,8 @@ def main():
     parser.add_argument("--spacings", default="3e-3,1.5e-3,0.75e-3")
     parser.add_argument("--grid", choices=["one-at-a-time", "full"], default="one-at-a-time")
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--vary", default="",
+                        help="comma-separated knobs to vary (default: all)")
     parser.add_argument("--extra-spacings", default="",
                         help="further spacings run at the base point only, not part of "
                              "the reference (e.g. a finer one too costly for the grid)")
@@ -138,7 +144,13 @@ def main():
 
     spacings = ["5e-3", "3e-3"] if args.quick else args.spacings.split(",")
     all_knobs = knobs(spacings, args.quick)
-    points, finest = grid(all_knobs, args.grid == "full")
+    vary = [k for k in args.vary.split(",") if k]
+    unknown = [k for k in vary if k not in [name for name, _, _, _ in all_knobs]]
+    if unknown:
+        sys.exit("--vary: unknown knob(s) %s; known: %s" % (
+            ", ".join(unknown), ", ".join(name for name, _, _, _ in all_knobs)))
+    points, finest = grid(all_knobs, args.grid == "full", vary or None)
+    suffix = ("_quick" if args.quick else "") + "".join("_" + k for k in sorted(vary))
     points += [dict(base_point(all_knobs), h=h) for h in args.extra_spacings.split(",") if h]
     entries = {name: entry for name, entry, _, _ in all_knobs}
     scene_name = os.path.splitext(os.path.basename(args.scene))[0]
@@ -185,20 +197,20 @@ def main():
     axes.grid(alpha=0.3, which="both")
     axes.legend()
     figure.tight_layout()
-    png = os.path.join(ROOT, "doc", "figures", "tradeoff_%s%s.png" % (scene_name,
-                                                                      "_quick" if args.quick else ""))
+    png = os.path.join(ROOT, "doc", "figures", "tradeoff_%s%s.png" % (scene_name, suffix))
     os.makedirs(os.path.dirname(png), exist_ok=True)
     figure.savefig(png, dpi=120)
 
-    md = os.path.join(ROOT, "doc", "tradeoff_%s%s.md" % (scene_name, "_quick" if args.quick else ""))
+    md = os.path.join(ROOT, "doc", "tradeoff_%s%s.md" % (scene_name, suffix))
     lines = ["# Speed-accuracy trade: %s%s" % (scene_name, " (quick grid)" if args.quick else ""), "",
-             "Written by `contrib/tradeoff_study.py %s%s%s%s`. One knob varied at a time "
+             "Written by `contrib/tradeoff_study.py %s%s%s%s%s`. One knob varied at a time "
              "around the base point; the reference is the finest run of the grid%s. Pareto "
              "front (wall time against profile difference) marked with *. Figure: `%s`. "
              "Machine: %s." % (
                  os.path.relpath(args.scene, ROOT), " --quick" if args.quick else "",
                  "" if args.quick else " --spacings " + args.spacings,
                  " --extra-spacings " + args.extra_spacings if args.extra_spacings else "",
+                 " --vary " + args.vary if vary else "",
                  " (the extra spacings are not part of it)" if args.extra_spacings else "",
                  os.path.relpath(png, ROOT), machine()), "",
              "| " + " | ".join(columns) + " | front |", "|" + "---|" * (len(columns) + 1)]
