@@ -1167,7 +1167,7 @@ namespace PFEM
               << particles.size() - particles.n_material() << " wall particles, "
               << mesh.triangulation.n_active_cells() << " cells, area " << mesh.area
               << " m^2";
-    if (initial_area != mesh.area)
+    if (!options.restart && initial_area != mesh.area)
       std::cout << " (" << initial_area << " m^2 without the cells at the door)";
     if (options.restart)
       std::cout << ", continued from step " << step << " at t = " << time << " s";
