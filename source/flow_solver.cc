@@ -893,8 +893,9 @@ namespace PFEM
 
 
   template <int dim>
-  void
-  FlowSolver<dim>::assemble_linear_cell(const unsigned int cell_index)
+  double
+  FlowSolver<dim>::assemble_linear_cell(const unsigned int cell_index,
+                                        const bool         with_viscous_block)
   {
     const LinearCell &data = linear_cells[cell_index];
     std::copy(data.dofs.begin(), data.dofs.end(), scratch.dof_indices.begin());
@@ -905,7 +906,8 @@ namespace PFEM
                                                     viscosity_integral / measure);
     scratch.matrix = 0.;
     scratch.rhs    = 0.;
-    add_linear_element_terms(data, viscosity_integral, measure, tau);
+    add_linear_element_terms(data, with_viscous_block ? viscosity_integral : 0., measure, tau);
+    return viscosity_integral;
   }
 
 
@@ -933,16 +935,8 @@ namespace PFEM
         cell_viscosity_integral.resize(n_cells);
         for (unsigned int c = 0; c < n_cells; ++c)
           {
-            const LinearCell &data = linear_cells[c];
-            std::copy(data.dofs.begin(), data.dofs.end(), scratch.dof_indices.begin());
-            double measure             = 0.;
-            cell_viscosity_integral[c] = linear_cell_viscosity_integral(c, measure);
-            const double tau           = step_stabilisation_parameter(
-              c, data.longest_edge, cell_viscosity_integral[c] / measure);
-            scratch.matrix = 0.;
-            scratch.rhs    = 0.;
-            add_linear_element_terms(data, /*viscosity_integral=*/0., measure, tau);
-            add_cell_to_system(c, data.has_constrained_dof, arrays);
+            cell_viscosity_integral[c] = assemble_linear_cell(c, /*with_viscous_block=*/false);
+            add_cell_to_system(c, linear_cells[c].has_constrained_dof, arrays);
           }
         fixed_matrix_values.assign(arrays.value, arrays.value + n_entries);
         fixed_rhs_values.assign(arrays.rhs, arrays.rhs + n_dofs);
@@ -951,12 +945,16 @@ namespace PFEM
       {
         std::copy(fixed_matrix_values.begin(), fixed_matrix_values.end(), arrays.value);
         std::copy(fixed_rhs_values.begin(), fixed_rhs_values.end(), arrays.rhs);
-        double measure = 0.;
-        for (unsigned int c = 0; c < n_cells; ++c)
-          cell_viscosity_integral[c] = linear_cell_viscosity_integral(c, measure);
       }
     for (unsigned int c = 0; c < n_cells; ++c)
-      add_linear_viscous_block(c, cell_viscosity_integral[c], arrays);
+      {
+        if (!first_iteration)
+          {
+            double measure             = 0.;
+            cell_viscosity_integral[c] = linear_cell_viscosity_integral(c, measure);
+          }
+        add_linear_viscous_block(c, cell_viscosity_integral[c], arrays);
+      }
   }
 
 

@@ -285,9 +285,10 @@ namespace PFEM
     compute_linear_cells();
 
     /// The P1-P1 cell matrix and right-hand side from linear_cells and the
-    /// iterate: no FEValues, no DoF lookup.
-    void
-    assemble_linear_cell(const unsigned int cell_index);
+    /// iterate: no FEValues, no DoF lookup. Without the viscous block if
+    /// with_viscous_block is false. Returns the cell's viscosity integral.
+    double
+    assemble_linear_cell(const unsigned int cell_index, const bool with_viscous_block = true);
 
     /// The integral of the viscosity over P1-P1 cell cell_index, from the
     /// iterate; its measure in `measure`.
