@@ -18,9 +18,9 @@
 #include <Eigen/Dense>
 #include <Eigen/SparseCholesky>
 #include <Eigen/SparseLU>
+#include <Epetra_CrsGraph.h>
 #include <Epetra_CrsMatrix.h>
-
-#include <Epetra_CrsMatrix.h>
+#include <Epetra_Map.h>
 #include <Epetra_Vector.h>
 
 #include <algorithm>
@@ -369,14 +369,19 @@ namespace PFEM
 
     make_constraints();
 
-    DynamicSparsityPattern sparsity(dof_handler.n_dofs());
-    DoFTools::make_sparsity_pattern(dof_handler,
-                                    sparsity,
-                                    constraints,
-                                    /*keep_constrained_dofs=*/false);
-
     const IndexSet all_dofs = complete_index_set(dof_handler.n_dofs());
-    system_matrix.reinit(all_dofs, all_dofs, sparsity, MPI_COMM_WORLD);
+    first_equal_row.clear();
+    if (constraints_are_dirichlet_only())
+      reinit_system_matrix();
+    else
+      {
+        DynamicSparsityPattern sparsity(dof_handler.n_dofs());
+        DoFTools::make_sparsity_pattern(dof_handler,
+                                        sparsity,
+                                        constraints,
+                                        /*keep_constrained_dofs=*/false);
+        system_matrix.reinit(all_dofs, all_dofs, sparsity, MPI_COMM_WORLD);
+      }
     system_rhs.reinit(all_dofs, MPI_COMM_WORLD);
     solution.reinit(all_dofs, MPI_COMM_WORLD);
     previous_solution.reinit(all_dofs, MPI_COMM_WORLD);
@@ -384,6 +389,141 @@ namespace PFEM
 
     current_values.reinit(dof_handler.n_dofs());
     previous_values.reinit(dof_handler.n_dofs());
+  }
+
+
+
+  template <int dim>
+  bool
+  FlowSolver<dim>::constraints_are_dirichlet_only() const
+  {
+    const auto lines = constraints.get_lines();
+    return std::all_of(lines.begin(), lines.end(), [](const auto &line) {
+      return line.entries.empty();
+    });
+  }
+
+
+
+  namespace
+  {
+    /**
+     * The sparsity pattern of a system whose cell c couples the DoFs
+     * dofs[cell_start[c]] ... dofs[cell_start[c + 1] - 1] with each other,
+     * as compressed rows with ascending columns. A DoF in no cell gets its
+     * diagonal only.
+     */
+    struct CompressedRows
+    {
+      std::vector<int> row_start;
+      std::vector<int> column;
+      /// The first row with the same columns (rows of one node).
+      std::vector<int> first_equal_row;
+    };
+
+    CompressedRows
+    compressed_rows(const int                       n_dofs,
+                    const std::vector<int>         &dofs,
+                    const std::vector<std::size_t> &cell_start)
+    {
+      // The cells of each DoF.
+      std::vector<int> cells_start(n_dofs + 1, 0);
+      for (const int i : dofs)
+        ++cells_start[i + 1];
+      std::partial_sum(cells_start.begin(), cells_start.end(), cells_start.begin());
+      std::vector<int> cells_of_dof(cells_start[n_dofs]);
+      std::vector<int> next(cells_start.begin(), cells_start.end() - 1);
+      for (std::size_t c = 0; c + 1 < cell_start.size(); ++c)
+        for (std::size_t k = cell_start[c]; k < cell_start[c + 1]; ++k)
+          cells_of_dof[next[dofs[k]]++] = c;
+      const auto cells_equal_previous = [&](const int r) {
+        return r > 0 && cells_start[r] > cells_start[r - 1] &&
+               std::equal(cells_of_dof.begin() + cells_start[r - 1],
+                          cells_of_dof.begin() + cells_start[r],
+                          cells_of_dof.begin() + cells_start[r],
+                          cells_of_dof.begin() + cells_start[r + 1]);
+      };
+
+      // Row r: the DoFs of the cells of r, each once. The DoFs of one node
+      // (P1-P1: u_x, u_y, p) share their cells, hence their row.
+      CompressedRows   rows;
+      std::vector<int> last_row_of(n_dofs, -1);
+      rows.row_start.assign(1, 0);
+      rows.column.reserve(std::size_t(cells_start[n_dofs]) * 4);
+      rows.first_equal_row.resize(n_dofs);
+      auto &column = rows.column;
+      for (int r = 0; r < n_dofs; ++r)
+        {
+          rows.first_equal_row[r] = r;
+          if (cells_equal_previous(r))
+            {
+              column.insert(column.end(),
+                            column.begin() + rows.row_start[r - 1],
+                            column.begin() + rows.row_start[r]);
+              rows.first_equal_row[r] = rows.first_equal_row[r - 1];
+            }
+          else
+            {
+              if (cells_start[r] == cells_start[r + 1])
+                column.push_back(r);
+              for (int k = cells_start[r]; k < cells_start[r + 1]; ++k)
+                for (std::size_t l = cell_start[cells_of_dof[k]];
+                     l < cell_start[cells_of_dof[k] + 1];
+                     ++l)
+                  if (last_row_of[dofs[l]] != r)
+                    {
+                      last_row_of[dofs[l]] = r;
+                      column.push_back(dofs[l]);
+                    }
+              std::sort(column.begin() + rows.row_start.back(), column.end());
+            }
+          rows.row_start.push_back(column.size());
+        }
+      return rows;
+    }
+  } // namespace
+
+
+
+  // The pattern is the one DoFTools::make_sparsity_pattern() makes with
+  // keep_constrained_dofs = false when every constraint is a Dirichlet
+  // value: a free DoF couples with the free DoFs of its cells, a constrained
+  // one only with itself. Built as compressed rows and handed to Epetra as
+  // local indices (serial: local = global), it is the same matrix, without
+  // the general path's dynamic pattern and global-to-local look-ups.
+  template <int dim>
+  void
+  FlowSolver<dim>::reinit_system_matrix()
+  {
+    std::vector<int>         free_dofs;
+    std::vector<std::size_t> cell_start(1, 0);
+    for (const auto &cell : dof_handler.active_cell_iterators())
+      {
+        cell->get_dof_indices(scratch.dof_indices);
+        for (const auto i : scratch.dof_indices)
+          if (!constraints.is_constrained(i))
+            free_dofs.push_back(i);
+        cell_start.push_back(free_dofs.size());
+      }
+    const int            n_dofs = dof_handler.n_dofs();
+    const CompressedRows rows   = compressed_rows(n_dofs, free_dofs, cell_start);
+    first_equal_row             = rows.first_equal_row;
+
+    std::vector<int> row_length(n_dofs);
+    for (int r = 0; r < n_dofs; ++r)
+      row_length[r] = rows.row_start[r + 1] - rows.row_start[r];
+    const Epetra_Map map(n_dofs, 0, Utilities::Trilinos::comm_world());
+    Epetra_CrsGraph  graph(Copy, map, map, row_length.data(), /*StaticProfile=*/true);
+    for (int r = 0; r < n_dofs; ++r)
+      AssertThrow(graph.InsertMyIndices(r,
+                                        row_length[r],
+                                        const_cast<int *>(&rows.column[rows.row_start[r]])) == 0,
+                  ExcMessage("Epetra_CrsGraph::InsertMyIndices failed"));
+    graph.FillComplete();
+    graph.OptimizeStorage();
+    Epetra_CrsMatrix layout(Copy, graph);
+    layout.FillComplete();
+    system_matrix.reinit(layout, /*copy_values=*/false);
   }
 
 
@@ -1234,6 +1374,8 @@ namespace PFEM
     });
     for (int i = 0; i < n; ++i)
       {
+        if (copy_positions_of_equal_row(i, constrained, arrays, position))
+          continue;
         const int *entry = arrays.column + arrays.row_start[dofs[i]];
         const int *end   = arrays.column + arrays.row_start[dofs[i] + 1];
         for (int k = 0; k < n; ++k)
@@ -1257,6 +1399,36 @@ namespace PFEM
             position[i * n + j] = entry - arrays.column;
           }
       }
+  }
+
+
+
+  // A free row of the cell whose columns are those of an earlier free row
+  // of the cell (another DoF of the same node) has its entries at the same
+  // offsets from its row start.
+  template <int dim>
+  bool
+  FlowSolver<dim>::copy_positions_of_equal_row(const int           i,
+                                               const bool         *constrained,
+                                               const SystemArrays &arrays,
+                                               int                *position) const
+  {
+    const std::vector<types::global_dof_index> &dofs = scratch.dof_indices;
+    const int                                   n    = dofs.size();
+    const auto free = [&](const int k) { return constrained == nullptr || !constrained[k]; };
+    if (first_equal_row.empty() || !arrays.sorted || !free(i))
+      return false;
+    for (int earlier = 0; earlier < i; ++earlier)
+      if (free(earlier) && first_equal_row[dofs[earlier]] == first_equal_row[dofs[i]])
+        {
+          const int shift = arrays.row_start[dofs[i]] - arrays.row_start[dofs[earlier]];
+          for (int j = 0; j < n; ++j)
+            position[i * n + j] = position[earlier * n + j] == absent_position ?
+                                    absent_position :
+                                    position[earlier * n + j] + shift;
+          return true;
+        }
+    return false;
   }
 
 

@@ -56,7 +56,20 @@ namespace PFEM
                                                          BoundaryId::free_surface);
             }
       }
-    mesh.area = sum_of_cell_areas(mesh.triangulation);
+    mesh.area           = sum_of_cell_areas(mesh.triangulation);
+    mesh.triangles      = alpha_shape.triangles;
+    mesh.particle_ids   = particles.id;
+    mesh.particle_kinds = particles.kind;
+  }
+
+
+  bool
+  has_same_cells(const ParticleMesh     &mesh,
+                 const ParticleCloud<2> &particles,
+                 const AlphaShape       &alpha_shape)
+  {
+    return mesh.triangulation.n_active_cells() > 0 && mesh.triangles == alpha_shape.triangles &&
+           mesh.particle_ids == particles.id && mesh.particle_kinds == particles.kind;
   }
 
 

@@ -278,12 +278,20 @@ namespace PFEM
                                         parameters.remeshing.free_surface_alpha);
       interior_ids = interior_particle_ids();
     }
+    // Where the particles have not moved enough to change a triangle (a
+    // deposit at rest), the new mesh is the last one with moved vertices:
+    // moving it gives the same mesh, DoFs and sparsity pattern as a rebuild
+    // would, and saves building them.
     {
       TimerOutput::Scope t(timer, "2 triangulation rebuild");
-      build_mesh(particles, alpha_shape, mesh);
+      const bool same_cells = has_same_cells(mesh, particles, alpha_shape);
+      if (same_cells)
+        move_mesh(particles, mesh);
+      else
+        build_mesh(particles, alpha_shape, mesh);
+      mesh_is_new = mesh_is_new || !same_cells;
     }
     position_at_remesh = triangulated_positions;
-    mesh_is_new        = true;
   }
 
 

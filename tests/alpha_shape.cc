@@ -1,10 +1,12 @@
 // The alpha shape of compute_alpha_shape() on particle layouts whose answer
 // is known from the geometry: full and L-shaped grids, separate blocks, a
 // lone particle, material on wall rows, coincident and jittered particles,
-// the dry-wall rule and the free-surface alpha across a gap.
+// the dry-wall rule and the free-surface alpha across a gap; and when a
+// mesh built from an alpha shape may be moved instead of rebuilt.
 // Every expected value is computed here from the layout, not by the code
 // under test.
 
+#include <pfem/mesh.h>
 #include <pfem/remesher.h>
 
 #include <algorithm>
@@ -526,6 +528,62 @@ namespace
                                 close(total_area(on, l), 32 * h * h, 1e-10))
             << std::endl;
   }
+
+  // 10. A mesh may be moved instead of rebuilt when the new alpha shape has
+  // the same triangles on the same particles: a jittered block moved by
+  // 1e-4 h keeps its triangles, and the moved mesh has the vertices and cells
+  // of a rebuilt one. A particle moved across its neighbour's diagonal, or a
+  // removed particle, needs a rebuild.
+  void
+  test_same_cells()
+  {
+    std::mt19937 gen(4321);
+    const auto   jitter = [&]() { return 0.2 * h * (2. * (gen() / 4294967296.) - 1.); };
+    ParticleCloud<2> particles;
+    for (int j = 0; j < 8; ++j)
+      for (int i = 0; i < 8; ++i)
+        particles.add(Point<2>(i * h + jitter(), j * h + jitter()), ParticleKind::material);
+    const std::vector<bool> no_wall(particles.size(), false);
+    const auto shape = [&]() { return compute_alpha_shape(particles.position, no_wall, alpha, h); };
+
+    ParticleMesh mesh;
+    build_mesh(particles, shape(), mesh);
+    for (auto &x : particles.position)
+      x += Point<2>(1e-4 * h, -0.5e-4 * h);
+    const AlphaShape nudged = shape();
+    const bool       same   = has_same_cells(mesh, particles, nudged);
+    move_mesh(particles, mesh);
+    ParticleMesh rebuilt;
+    build_mesh(particles, nudged, rebuilt);
+    bool identical = mesh.triangulation.n_active_cells() == rebuilt.triangulation.n_active_cells() &&
+                     mesh.triangulation.get_vertices() == rebuilt.triangulation.get_vertices();
+    for (auto a = mesh.triangulation.begin_active(), b = rebuilt.triangulation.begin_active();
+         identical && a != mesh.triangulation.end();
+         ++a, ++b)
+      for (const unsigned int v : a->vertex_indices())
+        identical = identical && a->vertex_index(v) == b->vertex_index(v);
+    deallog << "same cells: nudged by 1e-4 h, the same triangles: " << PFEMTests::check(same)
+            << std::endl;
+    deallog << "same cells: the moved mesh is the rebuilt one: " << PFEMTests::check(identical)
+            << std::endl;
+
+    // Particle 9 (interior, (1, 1)) moved onto particle 18 ((2, 2)) and a
+    // little beyond it changes the triangles around both.
+    const Point<2> start = particles.position[9];
+    particles.position[9] += 0.9 * (particles.position[18] - particles.position[9]);
+    deallog << "same cells: a particle moved 0.9 of the way to its diagonal neighbour: "
+            << PFEMTests::check(!has_same_cells(mesh, particles, shape())) << std::endl;
+    particles.position[9] = start;
+    deallog << "same cells: moved back, the triangles are the mesh's again: "
+            << PFEMTests::check(has_same_cells(mesh, particles, shape())) << std::endl;
+
+    std::vector<bool> remove(particles.size(), false);
+    remove.back() = true;
+    particles.remove(remove);
+    particles.add(Point<2>(7 * h, 7 * h), ParticleKind::material);
+    deallog << "same cells: a particle replaced by a new one at its place: "
+            << PFEMTests::check(!has_same_cells(mesh, particles, shape())) << std::endl;
+  }
 } // namespace
 
 
@@ -547,6 +605,7 @@ main(int argc, char **argv)
   test_jittered(ccw);
   test_dry_wall(ccw);
   test_free_surface_alpha(ccw);
+  test_same_cells();
   // 5.
   deallog << "all kept triangles counter-clockwise: " << PFEMTests::check(ccw)
           << std::endl;

@@ -374,10 +374,27 @@ namespace PFEM
     find_cell_entry_positions(const bool         *constrained,
                               const SystemArrays &arrays,
                               int                *position) const;
+    /// find_cell_entry_positions() for a row that has the columns of an
+    /// earlier row of the cell: copy that row's positions (returns false if
+    /// there is none).
+    bool
+    copy_positions_of_equal_row(const int           i,
+                                const bool         *constrained,
+                                const SystemArrays &arrays,
+                                int                *position) const;
     static constexpr int unset_position  = -1;
     static constexpr int absent_position = -2;
     /// Local scratch size of add_cell_to_system() (Taylor-Hood in 3D: 34).
     static constexpr unsigned int max_dofs_per_cell = 40;
+
+    /// True if every constrained DoF has a value only (no entries).
+    bool
+    constraints_are_dirichlet_only() const;
+
+    /// The system matrix with the sparsity pattern of the DoFs and the
+    /// (Dirichlet-only) constraints: see flow_solver.cc.
+    void
+    reinit_system_matrix();
 
     /// Symmetric diagonal scaling of the system before the solve; with
     /// recompute_scaling false, the scaling of the last solve is applied.
@@ -435,6 +452,10 @@ namespace PFEM
 
     /// The diagonal scaling of the last linear solve.
     TrilinosWrappers::MPI::Vector dof_scaling;
+
+    /// Per DoF, the first DoF whose matrix row has the same columns (from
+    /// reinit_system_matrix(); empty after the general path).
+    std::vector<int> first_equal_row;
 
     /// Where each cell's matrix entries (row by row) lie in the value array
     /// of the Epetra matrix, found in the first assembly on a mesh and

@@ -31,6 +31,12 @@ namespace PFEM
 
     /// Total area of the cells.
     double area = 0.;
+
+    /// What the mesh was built from: the alpha shape's triangles (particle
+    /// indices) and the ids and kinds of the particles at that time.
+    std::vector<std::array<unsigned int, 3>> triangles;
+    std::vector<unsigned int>                particle_ids;
+    std::vector<ParticleKind>                particle_kinds;
   };
 
   /**
@@ -42,6 +48,17 @@ namespace PFEM
   build_mesh(const ParticleCloud<2> &particles,
              const AlphaShape       &alpha_shape,
              ParticleMesh           &mesh);
+
+  /**
+   * True if build_mesh(particles, alpha_shape, mesh) would give `mesh` again,
+   * up to the positions of its vertices: the same triangles in the same
+   * order, on the same particles. Then move_mesh() gives the very mesh that
+   * a rebuild would.
+   */
+  bool
+  has_same_cells(const ParticleMesh     &mesh,
+                 const ParticleCloud<2> &particles,
+                 const AlphaShape       &alpha_shape);
 
   /**
    * Move the vertices of `mesh` to the present positions of their particles,
