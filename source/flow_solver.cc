@@ -409,18 +409,9 @@ namespace PFEM
   {
     /**
      * The sparsity pattern of a system whose cell c couples the DoFs
-     * dofs[cell_start[c]] ... dofs[cell_start[c + 1] - 1] with each other,
-     * as compressed rows with ascending columns. A DoF in no cell gets its
-     * diagonal only.
+     * dofs[cell_start[c]] ... dofs[cell_start[c + 1] - 1] with each other.
+     * A DoF in no cell gets its diagonal only.
      */
-    struct CompressedRows
-    {
-      std::vector<int> row_start;
-      std::vector<int> column;
-      /// The first row with the same columns (rows of one node).
-      std::vector<int> first_equal_row;
-    };
-
     CompressedRows
     compressed_rows(const int                       n_dofs,
                     const std::vector<int>         &dofs,
@@ -485,28 +476,36 @@ namespace PFEM
 
 
 
-  // The pattern is the one DoFTools::make_sparsity_pattern() makes with
-  // keep_constrained_dofs = false when every constraint is a Dirichlet
-  // value: a free DoF couples with the free DoFs of its cells, a constrained
-  // one only with itself. Built as compressed rows and handed to Epetra as
-  // local indices (serial: local = global), it is the same matrix, without
-  // the general path's dynamic pattern and global-to-local look-ups.
   template <int dim>
-  void
-  FlowSolver<dim>::reinit_system_matrix()
+  CompressedRows
+  dirichlet_sparsity_pattern(const DoFHandler<dim>           &dof_handler,
+                             const AffineConstraints<double> &constraints)
   {
-    std::vector<int>         free_dofs;
-    std::vector<std::size_t> cell_start(1, 0);
+    std::vector<types::global_dof_index> cell_dofs(dof_handler.get_fe().n_dofs_per_cell());
+    std::vector<int>                     free_dofs;
+    std::vector<std::size_t>             cell_start(1, 0);
     for (const auto &cell : dof_handler.active_cell_iterators())
       {
-        cell->get_dof_indices(scratch.dof_indices);
-        for (const auto i : scratch.dof_indices)
+        cell->get_dof_indices(cell_dofs);
+        for (const auto i : cell_dofs)
           if (!constraints.is_constrained(i))
             free_dofs.push_back(i);
         cell_start.push_back(free_dofs.size());
       }
+    return compressed_rows(dof_handler.n_dofs(), free_dofs, cell_start);
+  }
+
+
+
+  // Handed to Epetra as local indices (serial: local = global), the direct
+  // pattern gives the same matrix as the general path, without its dynamic
+  // pattern and global-to-local look-ups.
+  template <int dim>
+  void
+  FlowSolver<dim>::reinit_system_matrix()
+  {
     const int            n_dofs = dof_handler.n_dofs();
-    const CompressedRows rows   = compressed_rows(n_dofs, free_dofs, cell_start);
+    const CompressedRows rows   = dirichlet_sparsity_pattern(dof_handler, constraints);
     first_equal_row             = rows.first_equal_row;
 
     std::vector<int> row_length(n_dofs);
@@ -2011,4 +2010,6 @@ namespace PFEM
 
 
   template class FlowSolver<2>;
+  template CompressedRows
+  dirichlet_sparsity_pattern(const DoFHandler<2> &, const AffineConstraints<double> &);
 } // namespace PFEM

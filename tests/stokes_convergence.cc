@@ -8,16 +8,24 @@
 // 2. Water in an open tank (dt > 0, rho = 1000, kappa = 2.2e9): at rest
 //    with hydrostatic pressure it must stay so exactly; starting from p = 0
 //    it compresses under its weight as the 1D analysis predicts.
+// 3. The solver's own sparsity pattern for Dirichlet constraints is the one
+//    DoFTools::make_sparsity_pattern() gives, for both elements.
 
 #include <deal.II/base/function.h>
 #include <deal.II/base/quadrature_lib.h>
 
+#include <deal.II/dofs/dof_handler.h>
 #include <deal.II/dofs/dof_tools.h>
+
+#include <deal.II/fe/fe_simplex_p.h>
+#include <deal.II/fe/fe_system.h>
 
 #include <deal.II/fe/fe_values_extractors.h>
 
 #include <deal.II/grid/grid_generator.h>
 #include <deal.II/grid/tria.h>
+
+#include <deal.II/lac/dynamic_sparsity_pattern.h>
 
 #include <deal.II/numerics/vector_tools.h>
 
@@ -501,6 +509,56 @@ namespace
             << std::endl;
     deallog << std::defaultfloat << std::setprecision(6);
   }
+
+  // 3. A 6 x 6 square of triangles, the velocity fixed on its left and
+  // bottom sides (boundary ids 0 and 2), the pressure free.
+  void
+  sparsity_pattern(const Discretisation discretisation)
+  {
+    Triangulation<dim> triangulation;
+    GridGenerator::subdivided_hyper_cube_with_simplices(triangulation, 6);
+    for (const auto &face : triangulation.active_face_iterators())
+      if (face->at_boundary())
+        face->set_boundary_id(face->center()[0] < 1e-12 ? 0 : face->center()[1] < 1e-12 ? 2 : 1);
+    const unsigned int  degree = discretisation == Discretisation::p1p1_pspg ? 1 : 2;
+    const FESystem<dim> fe(FE_SimplexP<dim>(degree), dim, FE_SimplexP<dim>(1), 1);
+    DoFHandler<dim>     dof_handler(triangulation);
+    dof_handler.distribute_dofs(fe);
+
+    AffineConstraints<double>           constraints;
+    const Functions::ConstantFunction<dim> wall_velocity(0.5, dim + 1);
+    for (const types::boundary_id b : {0, 2})
+      VectorTools::interpolate_boundary_values(
+        MappingFE<dim>(FE_SimplexP<dim>(1)), dof_handler, b, wall_velocity, constraints,
+        fe.component_mask(velocity));
+    constraints.close();
+
+    DynamicSparsityPattern reference(dof_handler.n_dofs());
+    DoFTools::make_sparsity_pattern(dof_handler, reference, constraints, false);
+    const CompressedRows rows = dirichlet_sparsity_pattern(dof_handler, constraints);
+
+    bool equal = rows.row_start.size() == dof_handler.n_dofs() + 1;
+    bool equal_rows_equal = true;
+    for (unsigned int r = 0; equal && r < dof_handler.n_dofs(); ++r)
+      {
+        const std::vector<int> row(rows.column.begin() + rows.row_start[r],
+                                   rows.column.begin() + rows.row_start[r + 1]);
+        std::vector<int>       expected;
+        for (auto entry = reference.begin(r); entry != reference.end(r); ++entry)
+          expected.push_back(entry->column());
+        equal = row == expected;
+        const int first = rows.first_equal_row[r];
+        equal_rows_equal = equal_rows_equal && first <= int(r) &&
+                           std::equal(row.begin(), row.end(),
+                                      rows.column.begin() + rows.row_start[first],
+                                      rows.column.begin() + rows.row_start[first + 1]);
+      }
+    deallog << name(discretisation) << ": sparsity pattern, " << dof_handler.n_dofs()
+            << " DoFs (" << constraints.n_constraints() << " constrained), "
+            << rows.column.size() << " entries; the same as DoFTools': "
+            << PFEMTests::check(equal && rows.column.size() == reference.n_nonzero_elements())
+            << "; rows marked equal are: " << PFEMTests::check(equal_rows_equal) << std::endl;
+  }
 } // namespace
 
 
@@ -516,4 +574,7 @@ main(int argc, char **argv)
 
   still_water(Discretisation::p1p1_pspg);
   still_water(Discretisation::taylor_hood);
+
+  sparsity_pattern(Discretisation::p1p1_pspg);
+  sparsity_pattern(Discretisation::taylor_hood);
 }

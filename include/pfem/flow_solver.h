@@ -81,6 +81,27 @@ namespace PFEM
    * last mesh moved); set_previous_state() gives v_n, p_n (and the initial
    * Picard guess); solve() runs the nonlinear iteration.
    */
+  /// A sparsity pattern as compressed rows, columns ascending in each row.
+  struct CompressedRows
+  {
+    std::vector<int> row_start;
+    std::vector<int> column;
+    /// Per row, the first row with the same columns (the DoFs of one node).
+    std::vector<int> first_equal_row;
+  };
+
+  /**
+   * The sparsity pattern of the system on `dof_handler` when every one of
+   * `constraints` is a Dirichlet value (no entries): a free DoF couples with
+   * the free DoFs of its cells, a constrained one only with itself. This is
+   * what DoFTools::make_sparsity_pattern() gives with keep_constrained_dofs
+   * = false, built directly (test: stokes_convergence).
+   */
+  template <int dim>
+  CompressedRows
+  dirichlet_sparsity_pattern(const DoFHandler<dim>           &dof_handler,
+                             const AffineConstraints<double> &constraints);
+
   template <int dim>
   class FlowSolver
   {
@@ -391,8 +412,7 @@ namespace PFEM
     bool
     constraints_are_dirichlet_only() const;
 
-    /// The system matrix with the sparsity pattern of the DoFs and the
-    /// (Dirichlet-only) constraints: see flow_solver.cc.
+    /// The system matrix with dirichlet_sparsity_pattern().
     void
     reinit_system_matrix();
 
