@@ -505,8 +505,8 @@ namespace PFEM
   FlowSolver<dim>::reinit_system_matrix()
   {
     const int            n_dofs = dof_handler.n_dofs();
-    const CompressedRows rows   = dirichlet_sparsity_pattern(dof_handler, constraints);
-    first_equal_row             = rows.first_equal_row;
+    CompressedRows       rows   = dirichlet_sparsity_pattern(dof_handler, constraints);
+    first_equal_row             = std::move(rows.first_equal_row);
 
     std::vector<int> row_length(n_dofs);
     for (int r = 0; r < n_dofs; ++r)
@@ -514,9 +514,7 @@ namespace PFEM
     const Epetra_Map map(n_dofs, 0, Utilities::Trilinos::comm_world());
     Epetra_CrsGraph  graph(Copy, map, map, row_length.data(), /*StaticProfile=*/true);
     for (int r = 0; r < n_dofs; ++r)
-      AssertThrow(graph.InsertMyIndices(r,
-                                        row_length[r],
-                                        const_cast<int *>(&rows.column[rows.row_start[r]])) == 0,
+      AssertThrow(graph.InsertMyIndices(r, row_length[r], rows.column.data() + rows.row_start[r]) == 0,
                   ExcMessage("Epetra_CrsGraph::InsertMyIndices failed"));
     graph.FillComplete();
     graph.OptimizeStorage();

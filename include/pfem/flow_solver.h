@@ -71,16 +71,6 @@ namespace PFEM
   using EdgeVelocity =
     std::function<bool(unsigned int vertex_a, unsigned int vertex_b, Tensor<1, dim> &value)>;
 
-  /**
-   * Velocity-pressure solver on a simplex mesh. Discretisation: stabilised
-   * P1-P1 (PSPG) or Taylor-Hood P2-P1, chosen in the parameters. Picard
-   * iteration on the viscosity of the rheology. Trilinos matrix and vectors.
-   *
-   * Usage per step: setup(tria, problem) builds DoFs, constraints and the
-   * sparsity pattern (or reuse_mesh(problem), if only the vertices of the
-   * last mesh moved); set_previous_state() gives v_n, p_n (and the initial
-   * Picard guess); solve() runs the nonlinear iteration.
-   */
   /// A sparsity pattern as compressed rows, columns ascending in each row.
   struct CompressedRows
   {
@@ -102,6 +92,16 @@ namespace PFEM
   dirichlet_sparsity_pattern(const DoFHandler<dim>           &dof_handler,
                              const AffineConstraints<double> &constraints);
 
+  /**
+   * Velocity-pressure solver on a simplex mesh. Discretisation: stabilised
+   * P1-P1 (PSPG) or Taylor-Hood P2-P1, chosen in the parameters. Picard
+   * iteration on the viscosity of the rheology. Trilinos matrix and vectors.
+   *
+   * Usage per step: setup(tria, problem) builds DoFs, constraints and the
+   * sparsity pattern (or reuse_mesh(problem), if only the vertices of the
+   * last mesh moved); set_previous_state() gives v_n, p_n (and the initial
+   * Picard guess); solve() runs the nonlinear iteration.
+   */
   template <int dim>
   class FlowSolver
   {
