@@ -30,6 +30,15 @@ add_library(pfem SHARED ${PFEM_LIBRARY_SOURCES})
 target_link_libraries(pfem Eigen3::Eigen)
 target_include_directories(pfem PUBLIC ${CMAKE_SOURCE_DIR}/include)
 target_compile_options(pfem PRIVATE -Wall -Wextra)
+
+# -march=native: the dense kernels of the factorisation use this machine's
+# widest vector instructions (faster on large meshes, doc/benchmarks.md).
+# Off by default: the test suite's reference outputs come from the portable
+# build, and results differ from them by round-off.
+option(PFEM_NATIVE_ARCH "Compile for the instruction set of this machine (-march=native)" OFF)
+if(PFEM_NATIVE_ARCH)
+  target_compile_options(pfem PUBLIC -march=native)
+endif()
 deal_ii_setup_target(pfem)
 
 add_executable(step-pfem ${CMAKE_SOURCE_DIR}/source/step-pfem.cc)

@@ -46,6 +46,17 @@ def machine():
     return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
 
 
+def build_flavour(build_dir):
+    """How the binaries in build_dir were compiled: portable or -march=native."""
+    try:
+        with open(os.path.join(build_dir, "CMakeCache.txt")) as f:
+            if any(line.startswith("PFEM_NATIVE_ARCH:BOOL=ON") for line in f):
+                return "build with PFEM_NATIVE_ARCH=ON (-march=native)"
+    except OSError:
+        pass
+    return "portable build (PFEM_NATIVE_ARCH=OFF, the default)"
+
+
 # Solver configurations: the default, the simplicial LDLT it replaced, and
 # the consistent PSPG with KLU.
 VARIANTS = {
@@ -219,7 +230,7 @@ def main():
     lines = ["# Benchmarks", "",
              "Dam break (prm/dam_break.prm), one thread (`DEAL_II_NUM_THREADS=1`), "
              f"simulated to t = {args.end_time} s, ParaView output every 10 steps.",
-             f"Machine: {machine()}.", "",
+             f"Machine: {machine()}; {build_flavour(args.build)}.", "",
              "Command: `contrib/benchmark.py" +
              (f" --end-time {args.end_time}" if args.end_time != 0.05 else "") +
              (" --full-column" if args.full_column else "") +

@@ -9,6 +9,7 @@ and with water (one linear solve per step), so that the growth of one solve
 and of one step can both be read. Writes doc/benchmark_growth.md.
 
 Usage: contrib/benchmark_growth.py [--build DIR] [--steps 10] [--laws water,...]
+                                   [--output FILE]
 """
 import argparse
 import math
@@ -31,14 +32,15 @@ def main():
     parser.add_argument("--steps", type=int, default=10)
     parser.add_argument("--laws", default="water,flow formulation",
                         help="comma-separated subset of: water, flow formulation")
+    parser.add_argument("--output", default=os.path.join(ROOT, "doc", "benchmark_growth.md"))
     args = parser.parse_args()
     laws = [l for l in LAWS if l[0] in args.laws.split(",")]
     binary = os.path.join(args.build, "step-pfem")
 
     lines = ["# Growth of the cost with the particle count", "",
              "Mesh-study geometry (a_i = 10), the first %d steps from rest, one thread. "
-             "Written by `contrib/benchmark_growth.py`. Machine: %s." % (args.steps,
-                                                                         benchmark.machine()),
+             "Written by `contrib/benchmark_growth.py`. Machine: %s; %s." % (
+                 args.steps, benchmark.machine(), benchmark.build_flavour(args.build)),
              "", "| law | h | particles | mesh nodes | steps | step cuts | nonlinear iterations "
              "| ms per step | ms of linear solve per step | peak RSS [MB] |",
              "|---|---|---|---|---|---|---|---|---|---|"]
@@ -70,9 +72,9 @@ def main():
     lines.append("The first steps from rest are the hardest for the nonlinear iteration "
                  "(many iterations and step cuts), so the granular rows are the worst case "
                  "of a collapse, not its mean.")
-    with open(os.path.join(ROOT, "doc", "benchmark_growth.md"), "w") as f:
+    with open(args.output, "w") as f:
         f.write("\n".join(lines) + "\n")
-    print("wrote doc/benchmark_growth.md")
+    print("wrote " + args.output)
 
 
 if __name__ == "__main__":

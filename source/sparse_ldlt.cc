@@ -351,10 +351,12 @@ namespace PFEM
 
         // Dense LDL^T of the m x ns panel, right-looking, column by column:
         // L11, D and L21 in place, and W = L21 D (column k of the panel
-        // before its division by d_k) for the update F22 - L21 W^T, which
-        // goes column by column too (matrix-vector products). At these front
-        // sizes this takes fewer instructions than Eigen's triangular solve
-        // and triangular matrix product.
+        // before its division by d_k) for the update F22 - L21 W^T. On most
+        // fronts that update goes column by column too (matrix-vector
+        // products), which takes fewer instructions than Eigen's triangular
+        // solve and triangular matrix product; on fronts with at least
+        // blocked_update_rows rows below the pivots it is one blocked
+        // product.
         MatrixMap W(block.data(), nu, ns, Eigen::OuterStride<>(std::max(nu, 1)));
         for (int k = 0; k < ns; ++k)
           {
@@ -374,8 +376,12 @@ namespace PFEM
           {
             const auto L21 = F.bottomLeftCorner(nu, ns);
             auto F22 = F.bottomRightCorner(nu, nu);
-            for (int c = 0; c < nu; ++c)
-              F22.col(c).tail(nu - c).noalias() -= L21.bottomRows(nu - c) * W.row(c).transpose();
+            if (nu >= blocked_update_rows)
+              F22.triangularView<Eigen::Lower>() -= L21 * W.transpose();
+            else
+              for (int c = 0; c < nu; ++c)
+                F22.col(c).tail(nu - c).noalias() -=
+                  L21.bottomRows(nu - c) * W.row(c).transpose();
 
             // Push the update matrix (lower triangle, by columns).
             if (update_values.size() < value_top + std::size_t(nu) * nu)

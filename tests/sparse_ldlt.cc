@@ -235,6 +235,11 @@ main()
   SparseLDLT fundamental;
   fundamental.max_relaxed_columns = 0;
   check_case("fundamental supernodes", saddle_point_matrix(20, 20, 0, true), fundamental);
+  // Every front updated by the blocked product (by default only large
+  // fronts of a PFEM_NATIVE_ARCH build are).
+  SparseLDLT blocked;
+  blocked.blocked_update_rows = 1;
+  check_case("blocked updates", saddle_point_matrix(20, 20, 0, true), blocked);
 
   // A zero pivot (the 2 x 2 matrix [0 1; 1 0] has no LDL^T factorisation).
   Entries K;

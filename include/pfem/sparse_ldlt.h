@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -50,6 +51,18 @@ namespace PFEM
     /// fraction of explicit zeros.
     unsigned int max_relaxed_columns = 16;
     double       relaxed_zeros       = 0.2;
+
+    /// Fronts with at least this many rows below their pivots update the
+    /// rest of the front by one blocked matrix product instead of column by
+    /// column. The blocked product wins only with wide vector instructions
+    /// (a PFEM_NATIVE_ARCH build on an AVX2 or AVX-512 machine: 10-40% off
+    /// a factorisation at 0.75 and 0.375 mm); with the default SSE2 build
+    /// it does not, and the column loop keeps that build's results.
+#ifdef __AVX2__
+    int blocked_update_rows = 64;
+#else
+    int blocked_update_rows = std::numeric_limits<int>::max();
+#endif
 
   private:
     int n = 0;
