@@ -32,7 +32,8 @@ target_include_directories(pfem PUBLIC ${CMAKE_SOURCE_DIR}/include)
 target_compile_options(pfem PRIVATE -Wall -Wextra)
 
 # -march=native: the dense kernels of the factorisation use this machine's
-# widest vector instructions (faster on large meshes, doc/benchmarks.md).
+# widest vector instructions (faster on large meshes,
+# doc/benchmark_growth_native.md).
 # Off by default: the test suite's reference outputs come from the portable
 # build, and results differ from them by round-off.
 option(PFEM_NATIVE_ARCH "Compile for the instruction set of this machine (-march=native)" OFF)
