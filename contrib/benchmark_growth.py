@@ -39,8 +39,9 @@ def main():
 
     lines = ["# Growth of the cost with the particle count", "",
              "Mesh-study geometry (a_i = 10), the first %d steps from rest, one thread. "
-             "Written by `contrib/benchmark_growth.py`. Machine: %s; %s." % (
-                 args.steps, benchmark.machine(), benchmark.build_flavour(args.build)),
+             "Written by `%s`. Machine: %s; %s." % (
+                 args.steps, " ".join(["contrib/benchmark_growth.py"] + sys.argv[1:]),
+                 benchmark.machine(), benchmark.build_flavour(args.build)),
              "", "| law | h | particles | mesh nodes | steps | step cuts | nonlinear iterations "
              "| ms per step | ms of linear solve per step | peak RSS [MB] |",
              "|---|---|---|---|---|---|---|---|---|---|"]
