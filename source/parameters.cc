@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iomanip>
 #include <sstream>
 
 namespace PFEM
@@ -23,6 +24,34 @@ namespace PFEM
           std::ostringstream message;
           message << entry << " = " << value << " is not allowed: " << allowed;
           throw InputError(message.str());
+        }
+    }
+
+    /// Throw an InputError if the scene's grid of spacing h would hold more
+    /// than Remeshing/Maximum particles (counted in floating point, before
+    /// any integer count of the scene could overflow).
+    void
+    require_affordable_spacing(const Parameters::Scene     &scene,
+                               const Parameters::Remeshing &remeshing)
+    {
+      const double h        = remeshing.particle_spacing;
+      const double material = std::round(scene.block_width / h) * std::round(scene.block_height / h);
+      const double walls    = scene.wall_layers * (std::round(scene.tank_width / h) +
+                                                2. * std::round(scene.tank_height / h));
+      const double limit    = remeshing.max_particles;
+      if (material + walls > limit)
+        {
+          // The h at which area / h^2 + wall length / h reaches the limit.
+          const double area   = scene.block_width * scene.block_height;
+          const double length = scene.wall_layers * (scene.tank_width + 2. * scene.tank_height);
+          const double finest =
+            (length + std::sqrt(length * length + 4. * area * limit)) / (2. * limit);
+          std::ostringstream allowed;
+          allowed << "the scene would have about " << std::setprecision(2)
+                  << material + walls << " particles, more than Remeshing/Maximum particles = "
+                  << remeshing.max_particles << "; must be at least about " << finest
+                  << " m (or raise Remeshing/Maximum particles)";
+          require(false, "Remeshing/Particle spacing", h, allowed.str());
         }
     }
 
@@ -255,6 +284,15 @@ namespace PFEM
                         Patterns::Double(0.),
                         "Characteristic particle spacing h [m]: the initial "
                         "grid spacing and the length scale of the alpha shape.");
+      prm.declare_entry("Maximum particles",
+                        "1000000",
+                        Patterns::Integer(1),
+                        "Largest number of particles (material and wall) a run "
+                        "may have: a scene whose spacing would create more is "
+                        "rejected before it starts, and a run whose particle "
+                        "insertion takes it beyond this stops. A guard against "
+                        "a mistyped spacing; raise it for larger runs (peak "
+                        "memory is in doc/benchmark_growth.md).");
       prm.declare_entry("Alpha",
                         "1.2",
                         Patterns::Double(0.),
@@ -603,6 +641,7 @@ namespace PFEM
     prm.enter_subsection("Remeshing");
     remeshing.particle_spacing = prm.get_double("Particle spacing");
     remeshing.alpha            = prm.get_double("Alpha");
+    remeshing.max_particles    = prm.get_integer("Maximum particles");
     remeshing.free_surface_alpha = prm.get_double("Free-surface alpha");
     remeshing.removal_distance = prm.get_double("Removal distance");
     remeshing.insertion_radius = prm.get_double("Insertion radius");
@@ -744,6 +783,7 @@ namespace PFEM
             scene.tank_width,
             "must be >= Scene/Block width (the block must fit in the tank)");
     require(scene.tank_height > 0, "Scene/Tank height", scene.tank_height, "must be > 0 [m]");
+    require_affordable_spacing(scene, remeshing);
     require(scene.door_speed == 0. || scene.block_width + h < scene.tank_width,
             "Scene/Door speed", scene.door_speed,
             "needs room for the door: Block width + Particle spacing < Tank width");

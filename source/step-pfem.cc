@@ -570,6 +570,7 @@ namespace PFEM
   // triangle whose circumradius grew beyond the insertion radius gets a new
   // particle at its centroid, with the state interpolated there (the mean of
   // its vertices). Both criteria are geometric, as in the publication.
+  // More particles than Remeshing/Maximum particles stop the run.
   void
   PFEMProblem::update_particle_distribution()
   {
@@ -642,6 +643,14 @@ namespace PFEM
 
     remove.resize(particles.size(), false);
     particles.remove(remove);
+    if (particles.size() > parameters.remeshing.max_particles)
+      {
+        std::ostringstream message;
+        message << "step " << step << " at t = " << time << " s: particle insertion gave "
+                << particles.size() << " particles, more than Remeshing/Maximum particles = "
+                << parameters.remeshing.max_particles << "; stopping";
+        throw NumericalFailure(message.str());
+      }
   }
 
 

@@ -82,6 +82,13 @@ pfem_run_control(run_control_kept_mesh 20 dam_break_short.prm data/remesh_displa
 # from step 301 on; at step 20 of the short dam break it would not).
 pfem_run_control(run_control_free_surface_alpha 300 dam_break_koshizuka_area.prm)
 
+# A run whose particle insertion exceeds Remeshing/Maximum particles stops
+# (the short dam break starts with 580 and inserts its 581st at step 34).
+pfem_expect_failure(step_pfem_particle_limit
+  "step 34 at t = 0.034 s: particle insertion gave 581 particles, more than Remeshing/Maximum particles = 580; stopping"
+  ${CMAKE_CURRENT_SOURCE_DIR}/dam_break_short.prm --set "Remeshing/Maximum particles=580"
+  --set Output/Directory=particle_limit --overwrite)
+
 # An output directory that cannot be created: one line naming the entry.
 pfem_expect_failure(step_pfem_unwritable_output "Output/Directory: cannot create '/proc/pfem_test'"
   ${CMAKE_CURRENT_SOURCE_DIR}/hydrostatic_column.prm --set Output/Directory=/proc/pfem_test)

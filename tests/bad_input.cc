@@ -1,6 +1,7 @@
 // Bad input gives one clear line that names the parameter (and the file) and
 // what is allowed: a missing file, a syntax error, an unknown entry, a value
-// outside its pattern, non-positive alpha and h, inconsistent entries.
+// outside its pattern, non-positive alpha and h, a spacing that would create
+// more particles than allowed, inconsistent entries.
 
 #include <pfem/parameters.h>
 
@@ -51,6 +52,9 @@ main(int argc, char **argv)
   check_rejected("spacing_larger_than_column",
                  "subsection Scene\n  set Block width = 0.1\nend\n"
                  "subsection Remeshing\n  set Particle spacing = 0.2\nend\n");
+  check_rejected("spacing_too_fine", "subsection Remeshing\n  set Particle spacing = 1e-7\nend\n");
+  check_rejected("more_particles_than_allowed",
+                 "subsection Remeshing\n  set Maximum particles = 100\nend\n");
   check_rejected("insertion_beyond_alpha",
                  "subsection Remeshing\n  set Alpha = 1.2\n  set Insertion radius = 1.5\nend\n");
   check_rejected("free_surface_alpha_beyond_alpha",

@@ -114,6 +114,7 @@ namespace PFEM
     {
       double particle_spacing;  ///< h [m]
       double alpha;             ///< alpha-shape parameter (R_max = alpha h)
+      unsigned int max_particles; ///< guard against a mistyped spacing
       /// R_max / h for a triangle of exposed particles only; 0: alpha
       double free_surface_alpha;
       double removal_distance;  ///< remove a particle closer than this * h
