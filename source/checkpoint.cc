@@ -191,17 +191,33 @@ namespace PFEM
     if (!in)
       throw InputError("--restart: no checkpoint '" + filename +
                        "' (set Output/Checkpoint interval > 0 in the first run)");
-    std::uint32_t version = 0, file_dim = 0;
-    const bool    magic_ok = read_string(in) == checkpoint_magic;
-    read_value(in, version);
-    read_value(in, file_dim);
-    if (!magic_ok || version != checkpoint_version || file_dim != dim)
-      throw InputError("--restart: '" + filename +
-                       "' is not a checkpoint of this program version");
+    const std::string not_ours =
+      "--restart: '" + filename + "' is not a checkpoint of this program version";
+    const std::string damaged = "--restart: '" + filename + "' is truncated or damaged";
+    std::uint32_t     version = 0, file_dim = 0;
+    try
+      {
+        const bool magic_ok = read_string(in) == checkpoint_magic;
+        read_value(in, version);
+        read_value(in, file_dim);
+        if (!magic_ok || version != checkpoint_version || file_dim != dim)
+          throw InputError(not_ours);
+      }
+    catch (const InputError &)
+      {
+        throw InputError(not_ours);
+      }
 
-    for_each_field(Reader{in}, state, particles);
+    try
+      {
+        for_each_field(Reader{in}, state, particles);
+      }
+    catch (const InputError &)
+      {
+        throw InputError(damaged);
+      }
     if (!in)
-      throw InputError("--restart: '" + filename + "' is truncated");
+      throw InputError(damaged);
   }
 
 

@@ -6,6 +6,8 @@
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
+#include <map>
+#include <set>
 #include <sstream>
 
 namespace PFEM
@@ -884,5 +886,58 @@ namespace PFEM
     prm.print_parameters(text, ParameterHandler::ShortPRM);
     parameters.effective_parameters = text.str();
     return parameters;
+  }
+
+
+  namespace
+  {
+    /// "Section/Subsection/Entry" -> value, from .prm text in the form that
+    /// ParameterHandler prints (one set per line, no continuation lines).
+    std::map<std::string, std::string>
+    entries_of(const std::string &prm_text)
+    {
+      std::map<std::string, std::string> entries;
+      std::vector<std::string>           sections;
+      std::istringstream                 lines(prm_text);
+      for (std::string line; std::getline(lines, line);)
+        {
+          line = trim(line.substr(0, line.find('#')));
+          if (line.rfind("subsection ", 0) == 0)
+            sections.push_back(trim(line.substr(11)));
+          else if (line == "end" && !sections.empty())
+            sections.pop_back();
+          else if (line.rfind("set ", 0) == 0 && line.find('=') != std::string::npos)
+            {
+              std::string path;
+              for (const auto &section : sections)
+                path += section + "/";
+              const auto equals = line.find('=');
+              entries[path + trim(line.substr(4, equals - 4))] = trim(line.substr(equals + 1));
+            }
+        }
+      return entries;
+    }
+  } // namespace
+
+
+  std::vector<std::string>
+  changed_scene_entries(const std::string &before, const std::string &after)
+  {
+    const std::set<std::string> may_change = {"Scene/Normalised end time",
+                                              "Scene/Deposit thickness",
+                                              "Remeshing/Maximum particles"};
+    const auto old_entries = entries_of(before);
+    std::vector<std::string> changed;
+    for (const auto &[path, value] : entries_of(after))
+      {
+        const std::string section = path.substr(0, path.find('/'));
+        const bool        defines_scene =
+          section == "Scene" || section == "Material" || section == "Remeshing";
+        const auto old = old_entries.find(path);
+        if (defines_scene && may_change.count(path) == 0 && old != old_entries.end() &&
+            old->second != value)
+          changed.push_back(path + " = " + value + " (was " + old->second + ")");
+      }
+    return changed;
   }
 } // namespace PFEM

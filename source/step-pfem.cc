@@ -33,10 +33,12 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <iomanip>
 #include <iostream>
 #include <limits>
 #include <map>
+#include <sstream>
 
 #include <unistd.h>
 
@@ -132,6 +134,8 @@ namespace PFEM
     move_particles(const double dt);
     void
     update_particle_distribution();
+    void
+    refuse_changed_scene() const;
 
     struct Deposit
     {
@@ -901,6 +905,7 @@ namespace PFEM
     const std::string file = parameters.output.directory + "/time_series.csv";
     if (options.restart)
       {
+        refuse_changed_scene();
         std::filesystem::remove(parameters.output.directory + "/summary.csv");
         time_series.reopen(file, columns, time_series_bytes_at_checkpoint);
       }
@@ -913,6 +918,31 @@ namespace PFEM
              "again with\n# step-pfem parameters.prm --overwrite).\n"
           << parameters.effective_parameters;
     });
+  }
+
+
+  // A continued run must simulate what the run it continues simulated: its
+  // parameters.prm (written when it started) and this run's parameters must
+  // agree on the scene, the material and the remeshing. Numerical and output
+  // settings, the end time and the deposit measurement may change.
+  void
+  PFEMProblem::refuse_changed_scene() const
+  {
+    std::ifstream file(parameters.output.directory + "/parameters.prm");
+    if (!file)
+      return;
+    std::ostringstream before;
+    before << file.rdbuf();
+    const std::vector<std::string> changed =
+      changed_scene_entries(before.str(), parameters.effective_parameters);
+    if (!changed.empty())
+      throw InputError("--restart: " + changed.front() +
+                       (changed.size() > 1 ?
+                          " and " + std::to_string(changed.size() - 1) + " more entries" :
+                          std::string()) +
+                       (changed.size() > 1 ? " differ" : " differs") +
+                       " from the run being continued; Scene (but its end time and "
+                       "Deposit thickness), Material and Remeshing must stay as they were");
   }
 
 

@@ -1,6 +1,8 @@
 #!/bin/sh
 # Run control of the real binary, on the short dam break:
-#  1. a run refuses to write into a directory that holds another run's results;
+#  1. a run refuses to write into a directory that holds another run's results,
+#     to continue a run with another scene (here: another Remeshing/Alpha),
+#     and to continue from a truncated checkpoint;
 #  2. a run stopped after STOP_STEP steps (Maximum steps; default 20) and
 #     continued with --restart
 #     gives exactly the time series and summary of the uninterrupted run;
@@ -29,6 +31,26 @@ fi
 grep -q "holds the results of another run" refused.err || fail "unclear refusal: $(cat refused.err)"
 test "$(wc -l < refused.err)" -eq 1 || fail "refusal is not one line"
 
+cp split/time_series.csv split_before_refusal.csv
+if "$binary" "$@" --set Output/Directory=split --set "Remeshing/Alpha=1.234" --restart \
+  > changed.log 2> changed.err; then
+  fail "a restart with another Remeshing/Alpha continued the run"
+fi
+grep -q "Remeshing/Alpha = 1.234 (was .*) differs from the run being continued" changed.err ||
+  fail "unclear refusal of a changed scene: $(cat changed.err)"
+test "$(wc -l < changed.err)" -eq 1 || fail "refusal of a changed scene is not one line"
+cmp split_before_refusal.csv split/time_series.csv || fail "the refused restart changed the time series"
+
+cp split/checkpoint.bin checkpoint.saved
+head -c 1000 checkpoint.saved > split/checkpoint.bin
+if "$binary" "$@" --set Output/Directory=split --restart > damaged.log 2> damaged.err; then
+  fail "a restart from a truncated checkpoint continued the run"
+fi
+grep -q "checkpoint.bin' is truncated or damaged" damaged.err ||
+  fail "unclear refusal of a truncated checkpoint: $(cat damaged.err)"
+test "$(wc -l < damaged.err)" -eq 1 || fail "refusal of a truncated checkpoint is not one line"
+cp checkpoint.saved split/checkpoint.bin
+
 "$binary" "$@" --set Output/Directory=split --set "Output/Checkpoint interval=7" \
   --restart > split2.log 2>&1
 grep -q "continued from step $stop" split2.log || fail "restart did not start at step $stop"
@@ -39,4 +61,4 @@ cmp full_summary.csv split_summary.csv || fail "summaries differ after restart"
 
 "$binary" "$@" --set Output/Directory=quiet --set "Output/Print interval=1" --quiet > quiet.log 2> quiet.err
 test ! -s quiet.err || fail "--quiet printed on stderr"
-echo "run_control: refusal, restart and progress as expected"
+echo "run_control: refusals, restart and progress as expected"

@@ -221,6 +221,19 @@ namespace PFEM
   Parameters
   read_parameters(const std::vector<std::string> &filenames,
                   const std::vector<std::string> &overrides);
+
+  /**
+   * The entries of the sections Scene, Material and Remeshing that have
+   * other values in `after` than in `before`, both in the syntax of
+   * Parameters::effective_parameters, as "Section/Entry = new (was old)".
+   * These define what is simulated, so a continued run must keep them;
+   * the end time (Scene/Normalised end time), the measurement
+   * (Scene/Deposit thickness), Remeshing/Maximum particles and the other
+   * sections may change. An entry missing from `before` (an
+   * older program version) is not compared.
+   */
+  std::vector<std::string>
+  changed_scene_entries(const std::string &before, const std::string &after);
 } // namespace PFEM
 
 #endif
