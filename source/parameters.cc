@@ -577,7 +577,8 @@ namespace PFEM
                         "false",
                         Patterns::Bool(),
                         "Measure the wall time of each phase and write "
-                        "timing.csv (for benchmarks; keep off in tests).");
+                        "timing.csv (for benchmarks; keep off in tests). A run "
+                        "continued with --restart times only its own part.");
     }
     prm.leave_subsection();
   }

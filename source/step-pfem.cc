@@ -136,6 +136,8 @@ namespace PFEM
     update_particle_distribution();
     void
     refuse_changed_scene() const;
+    double
+    seconds_since_start() const;
 
     struct Deposit
     {
@@ -230,6 +232,7 @@ namespace PFEM
     TimerOutput                               timer;
     std::chrono::steady_clock::time_point     start_time;
     double                                    start_simulated_time = 0.;
+    double wall_time_before = 0.; // [s] of the segments before a --restart
     unsigned long long time_series_bytes_at_checkpoint = 0;
     const bool progress_in_place = isatty(STDERR_FILENO);
     bool       progress_line_open = false;
@@ -921,6 +924,15 @@ namespace PFEM
   }
 
 
+  // Wall time of this process's part of the run (a run continued with
+  // --restart adds the time of its earlier parts, from the checkpoint).
+  double
+  PFEMProblem::seconds_since_start() const
+  {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
+  }
+
+
   // A continued run must simulate what the run it continues simulated: its
   // parameters.prm (written when it started) and this run's parameters must
   // agree on the scene, the material and the remeshing. Numerical and output
@@ -965,6 +977,7 @@ namespace PFEM
     state.remeshes          = remeshes;
     state.initial_area      = initial_area;
     state.last_time_step    = last_time_step;
+    state.wall_time         = wall_time_before + seconds_since_start();
     state.time_series_bytes = time_series.size();
     state.vtu_records       = vtu_records;
     for (const auto &[ids, velocity] : edge_velocity)
@@ -996,6 +1009,7 @@ namespace PFEM
     remeshes                        = state.remeshes;
     initial_area                    = state.initial_area;
     last_time_step                  = state.last_time_step;
+    wall_time_before                = state.wall_time;
     time_series_bytes_at_checkpoint = state.time_series_bytes;
     vtu_records                     = state.vtu_records;
     interior_ids                    = state.interior_ids_at_remesh;
@@ -1093,8 +1107,7 @@ namespace PFEM
   {
     if (options.quiet)
       return;
-    const double elapsed =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
+    const double elapsed   = seconds_since_start();
     const double end_time  = parameters.time.end_time;
     const double remaining = elapsed * (end_time - time) / (time - start_simulated_time);
 
@@ -1129,8 +1142,7 @@ namespace PFEM
   bool
   PFEMProblem::write_final_summary()
   {
-    const double wall_time =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
+    const double segment_time = seconds_since_start();
     auto number = [](const double x) {
       std::ostringstream s;
       s << std::setprecision(8) << x;
@@ -1173,7 +1185,7 @@ namespace PFEM
     write_profile(deposit);
     const bool checks_passed = print_checks(parameters.checks, rows);
 
-    rows.emplace_back("wall_time_s", number(wall_time));
+    rows.emplace_back("wall_time_s", number(wall_time_before + segment_time));
     write_summary(parameters.output.directory + "/summary.csv", rows);
 
     if (parameters.output.timing)
@@ -1182,7 +1194,7 @@ namespace PFEM
         for (const auto &[section, seconds] :
              timer.get_summary_data(TimerOutput::total_wall_time))
           timing.emplace_back(section, number(seconds));
-        timing.emplace_back("total", number(wall_time));
+        timing.emplace_back("total", number(segment_time));
         write_summary(parameters.output.directory + "/timing.csv", timing);
       }
     return checks_passed;

@@ -5,7 +5,8 @@
 #     and to continue from a truncated checkpoint;
 #  2. a run stopped after STOP_STEP steps (Maximum steps; default 20) and
 #     continued with --restart
-#     gives exactly the time series and summary of the uninterrupted run;
+#     gives exactly the time series and summary of the uninterrupted run,
+#     and a wall time that includes the first part's;
 #  3. progress lines go to stderr (with an ETA); --quiet silences them.
 # Usage: run_control.sh STEP_PFEM SCENE.prm [MORE.prm ...] (in an empty
 # working directory); further parameter files are read after the scene.
@@ -51,13 +52,20 @@ grep -q "checkpoint.bin' is truncated or damaged" damaged.err ||
 test "$(wc -l < damaged.err)" -eq 1 || fail "refusal of a truncated checkpoint is not one line"
 cp checkpoint.saved split/checkpoint.bin
 
+value() { awk -F, -v name="$1" '$1 == name { print $2 }' "$2"; }
+first_part=$(value wall_time_s split/summary.csv)
 "$binary" "$@" --set Output/Directory=split --set "Output/Checkpoint interval=7" \
-  --restart > split2.log 2>&1
+  --set Output/Timing=true --restart > split2.log 2>&1
 grep -q "continued from step $stop" split2.log || fail "restart did not start at step $stop"
 cmp full/time_series.csv split/time_series.csv || fail "time series differ after restart"
 grep -v wall_time full/summary.csv > full_summary.csv
 grep -v wall_time split/summary.csv > split_summary.csv
 cmp full_summary.csv split_summary.csv || fail "summaries differ after restart"
+# The continued run's wall time includes the first part's, up to the
+# checkpoint (at least a fifth of it), not only its own (timing.csv's total).
+awk -v all="$(value wall_time_s split/summary.csv)" -v own="$(value total split/timing.csv)" \
+    -v first="$first_part" 'BEGIN { exit !(all - own > 0.2 * first) }' ||
+  fail "the wall time of the continued run leaves out its first part"
 
 "$binary" "$@" --set Output/Directory=quiet --set "Output/Print interval=1" --quiet > quiet.log 2> quiet.err
 test ! -s quiet.err || fail "--quiet printed on stderr"

@@ -25,6 +25,7 @@ namespace PFEM
     unsigned int remeshes     = 0;
     double       initial_area = 0.;
     double       last_time_step = 0.; ///< of the last accepted step
+    double       wall_time      = 0.; ///< [s] of the run so far, all its parts
 
     /// Length in bytes of time_series.csv at the checkpoint.
     unsigned long long time_series_bytes = 0;
