@@ -76,6 +76,57 @@ namespace PFEM
   }
 
 
+  // The summary values a condition may name: the rows of summary.csv but the
+  // wall time, in their order (write_final_summary() checks that it makes
+  // exactly these). The hydrostatic pressure error exists when the block
+  // fills the tank (still water).
+  std::vector<std::string>
+  checkable_summary_values(const bool still_water)
+  {
+    std::vector<std::string> names = {"steps",
+                                      "final_time_s",
+                                      "step_cuts",
+                                      "nonlinear_iterations",
+                                      "remeshes",
+                                      "particles_final",
+                                      "material_particles_final",
+                                      "cells_final",
+                                      "mesh_nodes_final",
+                                      "particles_inserted",
+                                      "particles_removed",
+                                      "area_initial_m2",
+                                      "area_final_m2",
+                                      "area_change_rel",
+                                      "front_x_m",
+                                      "l_inf_m",
+                                      "h_inf_m",
+                                      "max_velocity_m_s",
+                                      "kinetic_energy_J_m",
+                                      "max_displacement_m"};
+    if (still_water)
+      names.emplace_back("hydrostatic_pressure_error_rel");
+    return names;
+  }
+
+
+  // A condition on a value the summary does not have would only fail at the
+  // end of the run: refuse it before the run starts.
+  void
+  refuse_unknown_checks(const std::vector<Parameters::Bound> &checks, const bool still_water)
+  {
+    const std::vector<std::string> names = checkable_summary_values(still_water);
+    for (const auto &check : checks)
+      if (std::find(names.begin(), names.end(), check.name) == names.end())
+        {
+          std::string allowed;
+          for (const auto &name : names)
+            allowed += (allowed.empty() ? "" : ", ") + name;
+          throw InputError("Checks/Bounds: '" + check.name +
+                           "' is not a summary value of this scene; allowed: " + allowed);
+        }
+  }
+
+
   // @sect3{Command-line options}
   //
   // What the command line says about a run, beyond its parameters.
@@ -1177,6 +1228,11 @@ namespace PFEM
       {"max_displacement_m", number(max_displacement())}};
     if (block_fills_tank(parameters.scene, h))
       rows.emplace_back("hydrostatic_pressure_error_rel", number(hydrostatic_pressure_error()));
+    std::vector<std::string> names;
+    for (const auto &row : rows)
+      names.push_back(row.first);
+    AssertThrow(names == checkable_summary_values(block_fills_tank(parameters.scene, h)),
+                ExcMessage("checkable_summary_values() and the summary disagree"));
 
     std::cout << "summary" << std::endl;
     for (const auto &[name, value] : rows)
@@ -1211,6 +1267,7 @@ namespace PFEM
   PFEMProblem::run()
   {
     start_time = std::chrono::steady_clock::now();
+    refuse_unknown_checks(parameters.checks, block_fills_tank(parameters.scene, h));
     if (options.restart)
       load_checkpoint();
     else

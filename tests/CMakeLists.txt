@@ -89,6 +89,12 @@ pfem_expect_failure(step_pfem_particle_limit
   ${CMAKE_CURRENT_SOURCE_DIR}/dam_break_short.prm --set "Remeshing/Maximum particles=580"
   --set Output/Directory=particle_limit --overwrite)
 
+# A condition on a value the summary does not have is refused at the start.
+pfem_expect_failure(step_pfem_unknown_check
+  "Checks/Bounds: 'l_infinity_m' is not a summary value of this scene; allowed: steps,"
+  ${CMAKE_CURRENT_SOURCE_DIR}/hydrostatic_column.prm --set "Checks/Bounds=l_infinity_m >= 0"
+  --set Output/Directory=unknown_check --overwrite)
+
 # An output directory that cannot be created: one line naming the entry.
 pfem_expect_failure(step_pfem_unwritable_output "Output/Directory: cannot create '/proc/pfem_test'"
   ${CMAKE_CURRENT_SOURCE_DIR}/hydrostatic_column.prm --set Output/Directory=/proc/pfem_test)
