@@ -3,6 +3,7 @@
 #include <pfem/parameters.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -918,6 +919,18 @@ namespace PFEM
         }
       return entries;
     }
+
+    /// Equal as text, or as numbers (1e-3 and 0.001).
+    bool
+    same_value(const std::string &a, const std::string &b)
+    {
+      if (a == b)
+        return true;
+      char        *end_a = nullptr, *end_b = nullptr;
+      const double x = std::strtod(a.c_str(), &end_a);
+      const double y = std::strtod(b.c_str(), &end_b);
+      return !a.empty() && !b.empty() && *end_a == '\0' && *end_b == '\0' && x == y;
+    }
   } // namespace
 
 
@@ -936,7 +949,7 @@ namespace PFEM
           section == "Scene" || section == "Material" || section == "Remeshing";
         const auto old = old_entries.find(path);
         if (defines_scene && may_change.count(path) == 0 && old != old_entries.end() &&
-            old->second != value)
+            !same_value(old->second, value))
           changed.push_back(path + " = " + value + " (was " + old->second + ")");
       }
     return changed;

@@ -87,6 +87,27 @@ main(int argc, char **argv)
                  "  subsection Viscosity regularisation\n    set Minimum strain rate = 0\n"
                  "  end\nend\n");
 
+  // What a continued run may not change (--restart): an entry of Scene,
+  // Material or Remeshing, compared as text or as numbers; the end time and
+  // the other sections may change.
+  const std::string before = "subsection Material\n  set Density = 1000\nend\n"
+                             "subsection Remeshing\n  set Alpha = 1.2\nend\n"
+                             "subsection Scene\n  set Normalised end time = 4\nend\n"
+                             "subsection Output\n  set VTU interval = 10\nend\n";
+  const auto changes = [&](const std::string &after) {
+    const auto changed = changed_scene_entries(before, after);
+    deallog << "restart changes: " << changed.size();
+    for (const auto &entry : changed)
+      deallog << "; " << entry;
+    deallog << std::endl;
+  };
+  changes(before);
+  changes("subsection Material\n  set Density = 1e3\nend\n"
+          "subsection Scene\n  set Normalised end time = 5\nend\n"
+          "subsection Output\n  set VTU interval = 20\nend\n");
+  changes("subsection Material\n  set Density = 999\nend\n"
+          "subsection Remeshing\n  set Alpha = 1.3\nend\n");
+
   // A valid file is accepted.
   std::ofstream("valid.prm") << "subsection Remeshing\n  set Alpha = 1.3\nend\n";
   deallog << "valid file: alpha = " << read_parameters("valid.prm").remeshing.alpha << std::endl;

@@ -224,7 +224,8 @@ namespace PFEM
 
   /**
    * The entries of the sections Scene, Material and Remeshing that have
-   * other values in `after` than in `before`, both in the syntax of
+   * other values in `after` than in `before` (as text, and as numbers
+   * where both are numbers), both in the syntax of
    * Parameters::effective_parameters, as "Section/Entry = new (was old)".
    * These define what is simulated, so a continued run must keep them;
    * the end time (Scene/Normalised end time), the measurement
