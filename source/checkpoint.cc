@@ -195,19 +195,18 @@ namespace PFEM
     const std::string not_ours =
       "--restart: '" + filename + "' is not a checkpoint of this program version";
     const std::string damaged = "--restart: '" + filename + "' is truncated or damaged";
-    std::uint32_t     version = 0, file_dim = 0;
+    bool magic_ok = false; // read_string() throws on a file too short for it
     try
       {
-        const bool magic_ok = read_string(in) == checkpoint_magic;
-        read_value(in, version);
-        read_value(in, file_dim);
-        if (!magic_ok || version != checkpoint_version || file_dim != dim)
-          throw InputError(not_ours);
+        magic_ok = read_string(in) == checkpoint_magic;
       }
     catch (const InputError &)
-      {
-        throw InputError(not_ours);
-      }
+      {}
+    std::uint32_t version = 0, file_dim = 0;
+    read_value(in, version);
+    read_value(in, file_dim);
+    if (!magic_ok || version != checkpoint_version || file_dim != dim)
+      throw InputError(not_ours);
 
     try
       {

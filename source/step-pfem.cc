@@ -48,6 +48,7 @@ namespace PFEM
   //
   // A scene may state conditions on its results (Checks/Bounds). They are
   // printed at the end, so that a test's output shows what was asserted.
+  // Every name is a summary value: refuse_unknown_checks() saw to that.
   bool
   print_checks(const std::vector<Parameters::Bound>                   &checks,
                const std::vector<std::pair<std::string, std::string>> &rows)
@@ -58,18 +59,14 @@ namespace PFEM
         const auto row = std::find_if(rows.begin(), rows.end(), [&](const auto &r) {
           return r.first == check.name;
         });
-        bool passed = false;
-        if (row != rows.end())
-          {
-            const double value = check.absolute ? std::abs(std::stod(row->second)) :
-                                                  std::stod(row->second);
-            passed = check.at_most ? (value <= check.limit) : (value >= check.limit);
-          }
+        AssertThrow(row != rows.end(), ExcInternalError());
+        const double value =
+          check.absolute ? std::abs(std::stod(row->second)) : std::stod(row->second);
+        const bool passed = check.at_most ? (value <= check.limit) : (value >= check.limit);
         std::cout << std::defaultfloat << std::setprecision(6) << "check "
                   << (check.absolute ? "abs(" + check.name + ")" : check.name)
                   << (check.at_most ? " <= " : " >= ") << check.limit << ": "
-                  << (row == rows.end() ? "NO (no such summary value)" : passed ? "yes" : "NO")
-                  << std::endl;
+                  << (passed ? "yes" : "NO") << std::endl;
         all_passed = all_passed && passed;
       }
     return all_passed;
@@ -998,14 +995,15 @@ namespace PFEM
     before << file.rdbuf();
     const std::vector<std::string> changed =
       changed_scene_entries(before.str(), parameters.effective_parameters);
-    if (!changed.empty())
-      throw InputError("--restart: " + changed.front() +
-                       (changed.size() > 1 ?
-                          " and " + std::to_string(changed.size() - 1) + " more entries" :
-                          std::string()) +
-                       (changed.size() > 1 ? " differ" : " differs") +
-                       " from the run being continued; Scene (but its end time and "
-                       "Deposit thickness), Material and Remeshing must stay as they were");
+    if (changed.empty())
+      return;
+    const std::string what =
+      changed.size() == 1 ?
+        changed.front() + " differs" :
+        changed.front() + " and " + std::to_string(changed.size() - 1) + " more entries differ";
+    throw InputError("--restart: " + what +
+                     " from the run being continued; Scene (but its end time and "
+                     "Deposit thickness), Material and Remeshing must stay as they were");
   }
 
 
