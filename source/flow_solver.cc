@@ -978,53 +978,122 @@ namespace PFEM
 
 
   template <int dim>
-  double
-  FlowSolver<dim>::linear_cell_viscosity_integral(const unsigned int cell_index,
-                                                  double            &measure) const
+  typename FlowSolver<dim>::LinearCellViscosity
+  FlowSolver<dim>::linear_cell_viscosity(const unsigned int cell_index) const
   {
-    const LinearCell  &data = linear_cells[cell_index];
-    const unsigned int n_q  = quadrature.size();
-    const double      *JxW  = &linear_cell_JxW[cell_index * n_q];
+    const LinearCell   &data = linear_cells[cell_index];
+    const unsigned int  n_q  = quadrature.size();
+    const double       *JxW  = &linear_cell_JxW[cell_index * n_q];
+    LinearCellViscosity result;
 
     // The viscosity at the quadrature points, as evaluate_rheology() would
     // compute it, with the cell's constant gradients.
-    double viscosity_integral = 0.;
-    measure                   = 0.;
     if (rheology.is_linear())
       for (unsigned int q = 0; q < n_q; ++q)
         {
-          viscosity_integral += rheology.evaluate(RheologyInput()).viscosity * JxW[q];
-          measure += JxW[q];
+          result.integral += rheology.evaluate(RheologyInput()).viscosity * JxW[q];
+          result.measure += JxW[q];
         }
     else
       {
         // The velocity gradient and strain rate are constant on the cell.
-        Tensor<2, dim>                          velocity_gradient;
         std::array<double, LinearCell::n>       nodal_pressure;
         std::array<unsigned int, LinearCell::n> pressure_function;
         unsigned int                            n_pressure = 0;
         for (unsigned int i = 0; i < data.dofs.size(); ++i)
           if (scratch.dof_component[i] < dim)
-            velocity_gradient[scratch.dof_component[i]] +=
+            result.velocity_gradient[scratch.dof_component[i]] +=
               current_values[data.dofs[i]] * data.gradient[dof_base_function[i]];
           else
             {
               nodal_pressure[n_pressure]      = current_values[data.dofs[i]];
               pressure_function[n_pressure++] = dof_base_function[i];
             }
-        const double strain_rate = effective_strain_rate(velocity_gradient);
+        result.strain_rate = effective_strain_rate(result.velocity_gradient);
+        RheologyInput input;
+        input.strain_rate = result.strain_rate;
+        if (!cell_accumulated_strain.empty())
+          input.accumulated_strain = cell_accumulated_strain[cell_index];
         for (unsigned int q = 0; q < n_q; ++q)
           {
-            double pressure = 0.;
+            input.pressure = 0.;
             for (unsigned int k = 0; k < n_pressure; ++k)
-              pressure += nodal_pressure[k] * linear_shape_values(q, pressure_function[k]);
-            viscosity_integral += viscosity_for(strain_rate, pressure, cell_index) * JxW[q];
-            measure += JxW[q];
+              input.pressure += nodal_pressure[k] * linear_shape_values(q, pressure_function[k]);
+            const ViscosityResponse response = rheology.evaluate(input);
+            result.integral += response.viscosity * JxW[q];
+            result.derivative_integral += response.d_viscosity_d_strain_rate * JxW[q];
+            result.measure += JxW[q];
           }
       }
-    if (!std::isfinite(viscosity_integral))
+    if (!std::isfinite(result.integral))
       throw NumericalFailure("the rheology gave a non-finite viscosity");
-    return viscosity_integral;
+    return result;
+  }
+
+
+
+  template <int dim>
+  double
+  FlowSolver<dim>::linear_cell_viscosity_integral(const unsigned int cell_index,
+                                                  double            &measure) const
+  {
+    const LinearCellViscosity viscosity = linear_cell_viscosity(cell_index);
+    measure                             = viscosity.measure;
+    return viscosity.integral;
+  }
+
+
+
+  // @sect4{The Newton term}
+  //
+  // With sigma' = 2 mu(eps_dot) d' and eps_dot^2 = 2/3 <d, d>, where <a, b>
+  // is the product of the (plane-strain, 3d) deviators, the derivative of
+  // the viscous form in the direction dv adds
+  //   (4/3) (mu' / eps_dot) <d, d(dv)> <d, d(w)>,
+  // a rank-one term per P1 cell. The tangent 2 mu <x, x> plus this term is
+  // positive semi-definite as long as eps_dot mu' >= -mu, which every law
+  // here satisfies; the integral of mu' is clipped to that bound to be
+  // safe. With the pressure in mu lagged, the matrix stays symmetric.
+  template <int dim>
+  void
+  FlowSolver<dim>::add_linear_tangent_block(const unsigned int  cell_index,
+                                            const SystemArrays &arrays)
+  {
+    constexpr unsigned int    n         = LinearCell::n;
+    const LinearCell         &data      = linear_cells[cell_index];
+    const LinearCellViscosity viscosity = linear_cell_viscosity(cell_index);
+    const double              rate      = viscosity.strain_rate;
+    if (rate == 0.)
+      return;
+    const double derivative = std::max(viscosity.derivative_integral, -viscosity.integral / rate);
+    const double weight     = parameters.newton_fraction * (4. / 3.) * derivative / rate;
+
+    // g_(a,c) = <d, d(phi_a e_c)> = (d grad phi_a)_c - tr(d)/3 (grad phi_a)_c
+    const SymmetricTensor<2, dim>  d     = symmetrize(viscosity.velocity_gradient);
+    const double                   third = trace(d) / 3.;
+    const auto                    &u     = scratch.velocity_dof;
+    std::array<double, n * dim>    g;
+    double                         g_dot_iterate = 0.;
+    for (unsigned int a = 0; a < n; ++a)
+      {
+        const Tensor<1, dim> dg = d * data.gradient[a] - third * data.gradient[a];
+        for (unsigned int c = 0; c < dim; ++c)
+          {
+            g[c * n + a] = dg[c];
+            g_dot_iterate += dg[c] * current_values[data.dofs[u[c * n + a]]];
+          }
+      }
+
+    std::copy(data.dofs.begin(), data.dofs.end(), scratch.dof_indices.begin());
+    scratch.matrix = 0.;
+    scratch.rhs    = 0.;
+    for (unsigned int i = 0; i < n * dim; ++i)
+      {
+        for (unsigned int j = 0; j < n * dim; ++j)
+          scratch.matrix(u[i], u[j]) = weight * g[i] * g[j];
+        scratch.rhs(u[i]) = weight * g[i] * g_dot_iterate;
+      }
+    add_cell_to_system(cell_index, data.has_constrained_dof, arrays);
   }
 
 
@@ -1045,6 +1114,16 @@ namespace PFEM
     scratch.rhs    = 0.;
     add_linear_element_terms(data, with_viscous_block ? viscosity_integral : 0., measure, tau);
     return viscosity_integral;
+  }
+
+
+
+  template <int dim>
+  bool
+  FlowSolver<dim>::uses_newton_term() const
+  {
+    return parameters.newton_fraction > 0. && !rheology.is_linear() &&
+           velocity_degree(parameters.discretisation) == 1;
   }
 
 
@@ -1091,6 +1170,8 @@ namespace PFEM
             cell_viscosity_integral[c] = linear_cell_viscosity_integral(c, measure);
           }
         add_linear_viscous_block(c, cell_viscosity_integral[c], arrays);
+        if (uses_newton_term())
+          add_linear_tangent_block(c, arrays);
       }
   }
 
@@ -1205,6 +1286,8 @@ namespace PFEM
             {
               assemble_linear_cell(c);
               add_cell_to_system(c, linear_cells[c].has_constrained_dof, arrays);
+              if (uses_newton_term())
+                add_linear_tangent_block(c, arrays);
             }
         system_matrix.compress(VectorOperation::add);
         system_rhs.compress(VectorOperation::add);

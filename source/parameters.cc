@@ -463,6 +463,18 @@ namespace PFEM
                         "that the linearised residual is least (same cost "
                         "per iteration, far fewer iterations for plastic "
                         "flow, where Picard contracts slowly).");
+      prm.declare_entry("Newton fraction",
+                        "0",
+                        Patterns::Double(0., 1.),
+                        "P1-P1: fraction of the Newton term (the strain-rate "
+                        "derivative of the viscosity) in the matrix of each "
+                        "nonlinear iteration. 0: Picard (the viscosity of the "
+                        "last iterate). 1: Newton in the velocity, with the "
+                        "pressure in the viscosity lagged (the matrix stays "
+                        "symmetric). In between: the tangent's loss of "
+                        "stiffness along the flow direction is damped, which "
+                        "keeps the iteration from cycling on a nearly "
+                        "rigid-plastic law.");
       prm.declare_entry("Anderson depth",
                         "5",
                         Patterns::Integer(1, 50),
@@ -680,6 +692,7 @@ namespace PFEM
     solver.max_nonlinear_iterations = prm.get_integer("Maximum nonlinear iterations");
     solver.anderson_acceleration    = prm.get("Nonlinear solver") == "Anderson";
     solver.anderson_depth           = prm.get_integer("Anderson depth");
+    solver.newton_fraction          = prm.get_double("Newton fraction");
     solver.linear_solver = (prm.get("Linear solver") == "iterative") ?
                              LinearSolverKind::iterative :
                              LinearSolverKind::direct;
@@ -776,6 +789,10 @@ namespace PFEM
             "Flow solver/Direct backward error", solver.direct_backward_error, "must be in (0, 1)");
     require(solver.pspg_viscous_constant > 0, "Flow solver/PSPG viscous constant", solver.pspg_viscous_constant, "must be > 0");
 
+    require(solver.newton_fraction == 0. || solver.discretisation == Discretisation::p1p1_pspg,
+            "Flow solver/Newton fraction",
+            solver.newton_fraction,
+            "must be 0 with Discretisation = Taylor-Hood (the Newton term is P1-P1 only)");
     if (solver.linear_solver == LinearSolverKind::direct && solver.symmetric_package() &&
         solver.discretisation == Discretisation::p1p1_pspg && solver.pspg_inertia_residual)
       throw InputError("Flow solver/Direct solver package = " + solver.direct_solver_package +

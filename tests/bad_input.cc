@@ -71,6 +71,9 @@ main(int argc, char **argv)
   check_rejected("negative_friction",
                  "subsection Material\n  set Rheology = flow formulation\n"
                  "  subsection Flow formulation\n    set Friction b1 = -0.5\n  end\nend\n");
+  check_rejected("newton_with_taylor_hood",
+                 "subsection Flow solver\n  set Discretisation = Taylor-Hood\n"
+                 "  set Newton fraction = 0.5\nend\n");
   check_rejected("negative_cohesion",
                  "subsection Material\n  subsection Flow formulation\n"
                  "    set Cohesion b2 = -1\n  end\nend\n");

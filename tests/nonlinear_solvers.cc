@@ -14,7 +14,8 @@
 // preconditioner) must reach the same solution, and so must the assembly of
 // every term in every iteration instead of the viscous block alone. A
 // velocity scale far below the flow's (RMS 0.05) leaves the iteration
-// unchanged; one far above it stops it earlier.
+// unchanged; one far above it stops it earlier. The Newton term: see the
+// end of main().
 
 #include <deal.II/base/function.h>
 
@@ -75,7 +76,9 @@ namespace
                 const std::string &package = "Supernodal_LDLT",
                 const bool         reuse_factorisation = false,
                 const bool         reassemble_viscous_only = true,
-                const double       velocity_scale          = 0.)
+                const double       velocity_scale          = 0.,
+                const double       newton_fraction         = 0.,
+                const double       min_strain_rate         = 1e-3)
   {
     Triangulation<dim> triangulation;
     GridGenerator::subdivided_hyper_rectangle_with_simplices(
@@ -90,9 +93,10 @@ namespace
     parameters.reuse_factorisation      = reuse_factorisation;
     parameters.reassemble_viscous_only  = reassemble_viscous_only;
     parameters.nonlinear_velocity_scale = velocity_scale;
+    parameters.newton_fraction          = newton_fraction;
 
     Regularisation regularisation;
-    regularisation.min_strain_rate = 1e-3;
+    regularisation.min_strain_rate = min_strain_rate;
     const BinghamRheology rheology(viscosity, yield_stress, regularisation);
     FlowSolver<dim>       solver(parameters, rheology);
 
@@ -209,5 +213,37 @@ main(int argc, char **argv)
           << PFEMTests::check(large_scale.report.converged &&
                               large_scale.report.nonlinear_iterations <
                                 anderson.report.nonlinear_iterations)
+          << std::endl;
+
+  // The Newton term (Flow solver/Newton fraction kappa). Where the law is
+  // smooth on the scale of the flow (eps_min = 0.1), full Newton (kappa = 1)
+  // converges quadratically: at most half the Picard iterations. At the
+  // scenes' eps_min = 1e-3 full Newton cycles, and kappa = 0.5 still saves
+  // Picard iterations. Every run reaches the Picard solution.
+  const Result smooth_picard = solve_channel(false, "Supernodal_LDLT", false, true, 0., 0., 0.1);
+  const Result smooth_newton = solve_channel(false, "Supernodal_LDLT", false, true, 0., 1., 0.1);
+  const Result damped_newton = solve_channel(false, "Supernodal_LDLT", false, true, 0., 0.5);
+  const auto   distance      = [](const Result &a, const Result &b) {
+    Vector<double> d = a.solution;
+    d -= b.solution;
+    return d.l2_norm() / b.solution.l2_norm();
+  };
+  deallog << "eps_min = 0.1: Picard " << smooth_picard.report.nonlinear_iterations
+          << ", Newton " << smooth_newton.report.nonlinear_iterations << " iterations" << std::endl;
+  deallog << "eps_min = 0.1: Newton converged in at most half the Picard iterations, "
+          << "agrees to 1e-6: "
+          << PFEMTests::check(smooth_newton.report.converged && smooth_picard.report.converged &&
+                              2 * smooth_newton.report.nonlinear_iterations <=
+                                smooth_picard.report.nonlinear_iterations &&
+                              distance(smooth_newton, smooth_picard) < 1e-6)
+          << std::endl;
+  deallog << "eps_min = 1e-3: kappa = 0.5, " << damped_newton.report.nonlinear_iterations
+          << " iterations" << std::endl;
+  deallog << "eps_min = 1e-3: kappa = 0.5 converged in fewer iterations than Picard, "
+          << "agrees to 1e-5: "
+          << PFEMTests::check(damped_newton.report.converged &&
+                              damped_newton.report.nonlinear_iterations <
+                                picard.report.nonlinear_iterations &&
+                              distance(damped_newton, picard) < 1e-5)
           << std::endl;
 }

@@ -311,6 +311,21 @@ namespace PFEM
     double
     assemble_linear_cell(const unsigned int cell_index, const bool with_viscous_block = true);
 
+    /// The viscosity of P1-P1 cell cell_index at the iterate: its integral
+    /// and that of its strain-rate derivative, with the cell's constant
+    /// velocity gradient and strain rate.
+    struct LinearCellViscosity
+    {
+      double         integral            = 0.;
+      double         derivative_integral = 0.;
+      double         measure             = 0.;
+      Tensor<2, dim> velocity_gradient;
+      double         strain_rate = 0.;
+    };
+
+    LinearCellViscosity
+    linear_cell_viscosity(const unsigned int cell_index) const;
+
     /// The integral of the viscosity over P1-P1 cell cell_index, from the
     /// iterate; its measure in `measure`.
     double
@@ -320,6 +335,11 @@ namespace PFEM
     /// (Flow solver/Reassemble viscous part only, and it applies).
     bool
     reassembles_viscous_part_only() const;
+
+    /// Whether the matrix has the Newton term (Flow solver/Newton fraction
+    /// > 0, P1-P1 and a nonlinear law).
+    bool
+    uses_newton_term() const;
 
     /// All terms of a P1-P1 cell, from integrated weights.
     void
@@ -387,6 +407,13 @@ namespace PFEM
     add_linear_viscous_block(const unsigned int  cell_index,
                              const double        viscosity_integral,
                              const SystemArrays &arrays);
+
+    /// Flow solver/Newton fraction kappa > 0: add kappa times the Newton
+    /// term of P1-P1 cell cell_index to the matrix, and the same term times
+    /// the iterate to the right-hand side, so that the solution is the next
+    /// (damped) Newton iterate.
+    void
+    add_linear_tangent_block(const unsigned int cell_index, const SystemArrays &arrays);
 
     /// Where each entry of the cell matrix goes in the CSR values (found
     /// once per mesh). `constrained` flags the local DoFs (nullptr: none);

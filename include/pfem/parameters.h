@@ -158,6 +158,7 @@ namespace PFEM
       unsigned int     max_nonlinear_iterations;
       bool             anderson_acceleration; ///< else plain Picard
       unsigned int     anderson_depth;        ///< iterates kept by Anderson
+      double           newton_fraction; ///< share of d mu / d eps_dot in the matrix
       LinearSolverKind linear_solver;
       std::string      direct_solver_package;
       bool             reuse_factorisation; ///< LDL^T packages: see parameters.cc
