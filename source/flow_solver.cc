@@ -871,7 +871,8 @@ namespace PFEM
           for (unsigned int b = 0; b < n_p; ++b)
             matrix(p[a], p[b]) -= compressibility * Np[a] * Np[b];
         rhs(p[a]) -= compressibility * scratch.previous_pressure[q] * Np[a] +
-                     tau * (pspg_force * Gp[a]) * dx;
+                     tau * (pspg_force * Gp[a]) * dx +
+                     problem.volumetric_strain_rate * Np[a] * dx;
       }
   }
 
@@ -1257,7 +1258,8 @@ namespace PFEM
         for (unsigned int c = 0; c < dim; ++c)
           rhs(u[c * n + a]) += force_moment[a][c];
         rhs(p[a]) -= compressibility * previous_pressure_moment[a] +
-                     tau * (pspg_force_integral * G[a]);
+                     tau * (pspg_force_integral * G[a]) +
+                     problem.volumetric_strain_rate * mean[a];
       }
   }
 

@@ -15,6 +15,15 @@ namespace PFEM
 {
   namespace
   {
+    /// A number as the messages print it.
+    std::string
+    number_text(const double value)
+    {
+      std::ostringstream text;
+      text << value;
+      return text.str();
+    }
+
     /// Throw an InputError unless `value` satisfies `condition`.
     void
     require(const bool         condition,
@@ -310,6 +319,15 @@ namespace PFEM
                         "such a triangle closes a gap across the free surface "
                         "and adds area that was empty. 0: Alpha, i.e. no "
                         "separate rule. Between 0 and Alpha.");
+      prm.declare_entry("Volume correction time",
+                        "0",
+                        Patterns::Double(0.),
+                        "[s] Relaxation time T of a volume correction: the mass "
+                        "equation imposes the uniform rate div v = -(A/A_0 - 1) "
+                        "/ T, so the area the remeshing adds (or removes) "
+                        "returns to the initial area A_0 over about T. 0: off "
+                        "(the continuum's div v = 0). Else at least Time "
+                        "stepping/Maximum time step.");
       prm.declare_entry("Removal distance",
                         "0.4",
                         Patterns::Double(0., 1.),
@@ -660,6 +678,7 @@ namespace PFEM
     remeshing.max_particles    = prm.get_integer("Maximum particles");
     remeshing.free_surface_alpha = prm.get_double("Free-surface alpha");
     remeshing.removal_distance = prm.get_double("Removal distance");
+    remeshing.volume_correction_time = prm.get_double("Volume correction time");
     remeshing.insertion_radius = prm.get_double("Insertion radius");
     remeshing.drop_dry_wall_triangles = prm.get_bool("Drop dry wall triangles");
     remeshing.remesh_displacement     = prm.get_double("Remesh displacement");
@@ -782,6 +801,12 @@ namespace PFEM
             "Time stepping/Minimum time step",
             time.min_time_step,
             "must be > 0 and <= Maximum time step");
+    require(remeshing.volume_correction_time == 0. ||
+              remeshing.volume_correction_time >= time.max_time_step,
+            "Remeshing/Volume correction time",
+            remeshing.volume_correction_time,
+            "must be 0 (off) or at least Time stepping/Maximum time step = " +
+              number_text(time.max_time_step) + " [s]");
     require(time.courant_number > 0, "Time stepping/Courant number", time.courant_number, "must be > 0");
     require(solver.nonlinear_tolerance > 0, "Flow solver/Nonlinear tolerance", solver.nonlinear_tolerance, "must be > 0");
     require(solver.linear_tolerance > 0, "Flow solver/Linear tolerance", solver.linear_tolerance, "must be > 0");

@@ -205,6 +205,8 @@ namespace PFEM
     void
     check_area_change() const;
     double
+    volume_correction_rate() const;
+    double
     area_without_door() const;
     double
     max_displacement() const;
@@ -433,6 +435,7 @@ namespace PFEM
     problem.bulk_modulus = parameters.material.bulk_modulus;
     problem.time_step    = dt;
     problem.body_force   = &body_force;
+    problem.volumetric_strain_rate = volume_correction_rate();
     problem.make_constraints = [this](const DoFHandler<dim>    &dof_handler,
                                       AffineConstraints<double> &constraints) {
       const FiniteElement<dim>            &fe = dof_handler.get_fe();
@@ -836,6 +839,23 @@ namespace PFEM
           area += cell->measure();
       }
     return area;
+  }
+
+
+
+  // The volume correction (Remeshing/Volume correction time T > 0): the
+  // remeshing adds area where the alpha shape closes gaps at the free
+  // surface and removes it where it opens them. The mass equation then
+  // imposes div v = -(A/A_0 - 1)/T everywhere, which returns that area over
+  // about T; A leaves out the cells at a lifted door, as the area change of
+  // summary.csv does.
+  double
+  PFEMProblem::volume_correction_rate() const
+  {
+    const double T = parameters.remeshing.volume_correction_time;
+    if (T == 0.)
+      return 0.;
+    return -(area_without_door() / initial_area - 1.) / T;
   }
 
 

@@ -47,6 +47,10 @@ namespace PFEM
     double bulk_modulus = std::numeric_limits<double>::infinity();
     double time_step    = 0.;
 
+    /// Uniform div v that the mass equation imposes [1/s] (0: the
+    /// continuum's; a volume correction otherwise).
+    double volumetric_strain_rate = 0.;
+
     /// Body force per unit volume, dim components (e.g. rho g).
     const Function<dim> *body_force = nullptr;
 

@@ -118,6 +118,8 @@ namespace PFEM
       /// R_max / h for a triangle of exposed particles only; 0: alpha
       double free_surface_alpha;
       double removal_distance;  ///< remove a particle closer than this * h
+      /// [s] relaxation time of the volume correction (0: off)
+      double volume_correction_time;
       double insertion_radius;  ///< insert where circumradius > this * h
       bool   drop_dry_wall_triangles; ///< see compute_alpha_shape()
       /// Remesh once a particle has moved this * h since the last remesh
