@@ -974,6 +974,47 @@ namespace PFEM
               }
           }
       }
+    distribute_volume_correction();
+  }
+
+
+
+  // The volume correction of the step program imposes a mean rate s on
+  // div v. Uniform, it sets cells that would be at rest moving at s, which
+  // exceeds eps_min by far (s = 0.1 /s for an excess of 1e-3 over T =
+  // 0.01 s) and so brings them to yield. Shared out by strain rate, cell K
+  // gets eps_K r with r = s / (area-mean eps), clipped to [-1, 1]: no cell
+  // compacts faster than it deforms, and a deposit at rest is left alone.
+  template <int dim>
+  void
+  FlowSolver<dim>::distribute_volume_correction()
+  {
+    const double s = problem.volumetric_strain_rate;
+    if (!problem.volume_correction_by_strain_rate || s == 0.)
+      {
+        for (LinearCell &cell : linear_cells)
+          cell.volume_source = s;
+        return;
+      }
+    std::vector<double> rate(linear_cells.size());
+    double              rate_integral = 0., area = 0.;
+    for (unsigned int c = 0; c < linear_cells.size(); ++c)
+      {
+        const LinearCell &data = linear_cells[c];
+        Tensor<2, dim>    velocity_gradient;
+        for (unsigned int i = 0; i < data.dofs.size(); ++i)
+          if (scratch.dof_component[i] < dim)
+            velocity_gradient[scratch.dof_component[i]] +=
+              previous_values[data.dofs[i]] * data.gradient[dof_base_function[i]];
+        rate[c]               = effective_strain_rate(velocity_gradient);
+        const double measure  = std::accumulate(data.mean, data.mean + LinearCell::n, 0.); // |K|
+        rate_integral        += rate[c] * measure;
+        area                 += measure;
+      }
+    const double ratio =
+      rate_integral > 0. ? std::clamp(s * area / rate_integral, -1., 1.) : 0.;
+    for (unsigned int c = 0; c < linear_cells.size(); ++c)
+      linear_cells[c].volume_source = ratio * rate[c];
   }
 
 
@@ -1259,7 +1300,7 @@ namespace PFEM
           rhs(u[c * n + a]) += force_moment[a][c];
         rhs(p[a]) -= compressibility * previous_pressure_moment[a] +
                      tau * (pspg_force_integral * G[a]) +
-                     problem.volumetric_strain_rate * mean[a];
+                     cell.volume_source * mean[a];
       }
   }
 

@@ -328,6 +328,14 @@ namespace PFEM
                         "returns to the initial area A_0 over about T. 0: off "
                         "(the continuum's div v = 0). Else at least Time "
                         "stepping/Maximum time step.");
+      prm.declare_entry("Volume correction weighting",
+                        "strain rate",
+                        Patterns::Selection("strain rate|uniform"),
+                        "How the volume correction's rate is shared out. strain "
+                        "rate (P1-P1): in proportion to each cell's effective "
+                        "strain rate, and never faster than it, so that material "
+                        "at rest stays at rest. uniform: the same rate in every "
+                        "cell, which sets cells at rest moving (and at yield).");
       prm.declare_entry("Removal distance",
                         "0.4",
                         Patterns::Double(0., 1.),
@@ -679,6 +687,8 @@ namespace PFEM
     remeshing.free_surface_alpha = prm.get_double("Free-surface alpha");
     remeshing.removal_distance = prm.get_double("Removal distance");
     remeshing.volume_correction_time = prm.get_double("Volume correction time");
+    remeshing.volume_correction_by_strain_rate =
+      prm.get("Volume correction weighting") == "strain rate";
     remeshing.insertion_radius = prm.get_double("Insertion radius");
     remeshing.drop_dry_wall_triangles = prm.get_bool("Drop dry wall triangles");
     remeshing.remesh_displacement     = prm.get_double("Remesh displacement");
@@ -807,6 +817,11 @@ namespace PFEM
             remeshing.volume_correction_time,
             "must be 0 (off) or at least Time stepping/Maximum time step = " +
               number_text(time.max_time_step) + " [s]");
+    if (remeshing.volume_correction_time > 0. && remeshing.volume_correction_by_strain_rate &&
+        solver.discretisation != Discretisation::p1p1_pspg)
+      throw InputError("Remeshing/Volume correction weighting = strain rate needs "
+                       "Flow solver/Discretisation = P1-P1 PSPG: set it to uniform "
+                       "for Taylor-Hood");
     require(time.courant_number > 0, "Time stepping/Courant number", time.courant_number, "must be > 0");
     require(solver.nonlinear_tolerance > 0, "Flow solver/Nonlinear tolerance", solver.nonlinear_tolerance, "must be > 0");
     require(solver.linear_tolerance > 0, "Flow solver/Linear tolerance", solver.linear_tolerance, "must be > 0");

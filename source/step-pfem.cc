@@ -436,6 +436,8 @@ namespace PFEM
     problem.time_step    = dt;
     problem.body_force   = &body_force;
     problem.volumetric_strain_rate = volume_correction_rate();
+    problem.volume_correction_by_strain_rate =
+      parameters.remeshing.volume_correction_by_strain_rate;
     problem.make_constraints = [this](const DoFHandler<dim>    &dof_handler,
                                       AffineConstraints<double> &constraints) {
       const FiniteElement<dim>            &fe = dof_handler.get_fe();

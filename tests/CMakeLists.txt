@@ -39,6 +39,14 @@ add_test(NAME step_pfem_set_override
           --set "Output/Print interval=0" --set "Checks/Bounds=steps >= 3; steps <= 3"
           --overwrite
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# The volume correction shared out uniformly: the bounds of the .prm test
+# (area within 0.5%, deposit within 15% of the measurement) must hold too
+# (exit code 4 if one does not).
+add_test(NAME step_pfem_volume_correction_uniform
+  COMMAND step-pfem ${CMAKE_CURRENT_SOURCE_DIR}/column_collapse_volume_correction.prm
+          --set "Remeshing/Volume correction weighting=uniform"
+          --set "Output/Directory=volume_correction_uniform" --overwrite
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 # A preset file read after the scene sets the bounds (printed as "check ...")
 # and an end time of 10 steps; --set comes last and cuts it to 3 steps.
 add_test(NAME step_pfem_preset

@@ -77,6 +77,9 @@ main(int argc, char **argv)
   check_rejected("volume_correction_below_time_step",
                  "subsection Remeshing\n  set Volume correction time = 1e-6\nend\n"
                  "subsection Time stepping\n  set Maximum time step = 1e-4\nend\n");
+  check_rejected("volume_correction_by_strain_rate_with_taylor_hood",
+                 "subsection Remeshing\n  set Volume correction time = 0.01\nend\n"
+                 "subsection Flow solver\n  set Discretisation = Taylor-Hood\nend\n");
   check_rejected("negative_cohesion",
                  "subsection Material\n  subsection Flow formulation\n"
                  "    set Cohesion b2 = -1\n  end\nend\n");

@@ -47,9 +47,12 @@ namespace PFEM
     double bulk_modulus = std::numeric_limits<double>::infinity();
     double time_step    = 0.;
 
-    /// Uniform div v that the mass equation imposes [1/s] (0: the
-    /// continuum's; a volume correction otherwise).
+    /// Mean div v that the mass equation imposes [1/s] (0: the continuum's;
+    /// a volume correction otherwise).
     double volumetric_strain_rate = 0.;
+    /// P1-P1: share it out in proportion to each cell's strain rate at v_n,
+    /// at most that strain rate (cells at rest get none); else uniform.
+    bool volume_correction_by_strain_rate = false;
 
     /// Body force per unit volume, dim components (e.g. rho g).
     const Function<dim> *body_force = nullptr;
@@ -302,7 +305,13 @@ namespace PFEM
       double                                          previous_pressure_moment[n];
       Tensor<1, dim>                                  force_moment[n];
       Tensor<1, dim>                                  pspg_force_integral;
+      double volume_source = 0.; ///< div v imposed on the cell [1/s]
     };
+
+    /// Each cell's share of FlowProblem::volumetric_strain_rate (in
+    /// LinearCell::volume_source), from v_n.
+    void
+    distribute_volume_correction();
 
     /// Fill linear_cells and linear_cell_JxW with FEValues: once per solve,
     /// as they depend on the mesh, v_n, p_n and the step only.

@@ -120,6 +120,7 @@ namespace PFEM
       double removal_distance;  ///< remove a particle closer than this * h
       /// [s] relaxation time of the volume correction (0: off)
       double volume_correction_time;
+      bool   volume_correction_by_strain_rate; ///< else uniform
       double insertion_radius;  ///< insert where circumradius > this * h
       bool   drop_dry_wall_triangles; ///< see compute_alpha_shape()
       /// Remesh once a particle has moved this * h since the last remesh
