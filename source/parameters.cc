@@ -323,10 +323,11 @@ namespace PFEM
                         "0",
                         Patterns::Double(0.),
                         "[s] Relaxation time T of a volume correction: the mass "
-                        "equation imposes the uniform rate div v = -(A/A_0 - 1) "
-                        "/ T, so the area the remeshing adds (or removes) "
-                        "returns to the initial area A_0 over about T. 0: off "
-                        "(the continuum's div v = 0). Else at least Time "
+                        "equation imposes a mean rate div v = -(A/A_0 - 1) / T "
+                        "(shared out as Volume correction weighting says), so "
+                        "the area the remeshing adds (or removes) returns to "
+                        "the initial area A_0 over about T. 0: off (the "
+                        "continuum's div v = 0). Else at least Time "
                         "stepping/Maximum time step.");
       prm.declare_entry("Volume correction weighting",
                         "strain rate",
