@@ -55,6 +55,8 @@ def knobs(spacings, quick):
         ("remesh", "Remeshing/Remesh displacement", ["0", "0.1", "0.25", "0.5"], "0"),
         ("fs_alpha", "Remeshing/Free-surface alpha", ["0", "0.75"], "0"),
         ("v_scale", "Flow solver/Nonlinear velocity scale", ["0", "1e-3", "1e-2"], "0"),
+        ("volume_correction", "Remeshing/Volume correction time", ["0", "0.01"], "0"),
+        ("newton", "Flow solver/Newton fraction", ["0", "0.5"], "0"),
     ]
     if quick:
         all_knobs = [k for k in all_knobs if k[0] not in ("discretisation", "eps_min")]
@@ -87,7 +89,8 @@ def grid(all_knobs, full, vary=None):
 
 # Knobs added after the first studies: at these values they are left out of
 # the run labels, so that the runs made before them are still found.
-UNLABELLED_DEFAULTS = {"remesh": "0", "fs_alpha": "0", "v_scale": "0"}
+UNLABELLED_DEFAULTS = {"remesh": "0", "fs_alpha": "0", "v_scale": "0",
+                       "volume_correction": "0", "newton": "0"}
 
 
 def label(point):
