@@ -1001,12 +1001,7 @@ namespace PFEM
     for (unsigned int c = 0; c < linear_cells.size(); ++c)
       {
         const LinearCell &data = linear_cells[c];
-        Tensor<2, dim>    velocity_gradient;
-        for (unsigned int i = 0; i < data.dofs.size(); ++i)
-          if (scratch.dof_component[i] < dim)
-            velocity_gradient[scratch.dof_component[i]] +=
-              previous_values[data.dofs[i]] * data.gradient[dof_base_function[i]];
-        rate[c]               = effective_strain_rate(velocity_gradient);
+        rate[c] = effective_strain_rate(linear_cell_velocity_gradient(c, previous_values));
         const double measure  = std::accumulate(data.mean, data.mean + LinearCell::n, 0.); // |K|
         rate_integral        += rate[c] * measure;
         area                 += measure;
@@ -1015,6 +1010,22 @@ namespace PFEM
       rate_integral > 0. ? std::clamp(s * area / rate_integral, -1., 1.) : 0.;
     for (unsigned int c = 0; c < linear_cells.size(); ++c)
       linear_cells[c].volume_source = ratio * rate[c];
+  }
+
+
+
+  template <int dim>
+  Tensor<2, dim>
+  FlowSolver<dim>::linear_cell_velocity_gradient(const unsigned int    cell_index,
+                                                 const Vector<double> &values) const
+  {
+    const LinearCell &data = linear_cells[cell_index];
+    Tensor<2, dim>    velocity_gradient;
+    for (unsigned int i = 0; i < data.dofs.size(); ++i)
+      if (scratch.dof_component[i] < dim)
+        velocity_gradient[scratch.dof_component[i]] +=
+          values[data.dofs[i]] * data.gradient[dof_base_function[i]];
+    return velocity_gradient;
   }
 
 
@@ -1043,15 +1054,13 @@ namespace PFEM
         std::array<unsigned int, LinearCell::n> pressure_function;
         unsigned int                            n_pressure = 0;
         for (unsigned int i = 0; i < data.dofs.size(); ++i)
-          if (scratch.dof_component[i] < dim)
-            result.velocity_gradient[scratch.dof_component[i]] +=
-              current_values[data.dofs[i]] * data.gradient[dof_base_function[i]];
-          else
+          if (scratch.dof_component[i] == dim)
             {
               nodal_pressure[n_pressure]      = current_values[data.dofs[i]];
               pressure_function[n_pressure++] = dof_base_function[i];
             }
-        result.strain_rate = effective_strain_rate(result.velocity_gradient);
+        result.velocity_gradient = linear_cell_velocity_gradient(cell_index, current_values);
+        result.strain_rate       = effective_strain_rate(result.velocity_gradient);
         RheologyInput input;
         input.strain_rate = result.strain_rate;
         if (!cell_accumulated_strain.empty())
@@ -1074,18 +1083,6 @@ namespace PFEM
 
 
 
-  template <int dim>
-  double
-  FlowSolver<dim>::linear_cell_viscosity_integral(const unsigned int cell_index,
-                                                  double            &measure) const
-  {
-    const LinearCellViscosity viscosity = linear_cell_viscosity(cell_index);
-    measure                             = viscosity.measure;
-    return viscosity.integral;
-  }
-
-
-
   // @sect4{The Newton term}
   //
   // With sigma' = 2 mu(eps_dot) d' and eps_dot^2 = 2/3 <d, d>, where <a, b>
@@ -1098,13 +1095,13 @@ namespace PFEM
   // safe. With the pressure in mu lagged, the matrix stays symmetric.
   template <int dim>
   void
-  FlowSolver<dim>::add_linear_tangent_block(const unsigned int  cell_index,
-                                            const SystemArrays &arrays)
+  FlowSolver<dim>::add_linear_tangent_block(const unsigned int         cell_index,
+                                            const LinearCellViscosity &viscosity,
+                                            const SystemArrays        &arrays)
   {
-    constexpr unsigned int    n         = LinearCell::n;
-    const LinearCell         &data      = linear_cells[cell_index];
-    const LinearCellViscosity viscosity = linear_cell_viscosity(cell_index);
-    const double              rate      = viscosity.strain_rate;
+    constexpr unsigned int n    = LinearCell::n;
+    const LinearCell      &data = linear_cells[cell_index];
+    const double           rate = viscosity.strain_rate;
     if (rate == 0.)
       return;
     const double derivative = std::max(viscosity.derivative_integral, -viscosity.integral / rate);
@@ -1141,21 +1138,23 @@ namespace PFEM
 
 
   template <int dim>
-  double
+  typename FlowSolver<dim>::LinearCellViscosity
   FlowSolver<dim>::assemble_linear_cell(const unsigned int cell_index,
                                         const bool         with_viscous_block)
   {
     const LinearCell &data = linear_cells[cell_index];
     std::copy(data.dofs.begin(), data.dofs.end(), scratch.dof_indices.begin());
-    double       measure            = 0.;
-    const double viscosity_integral = linear_cell_viscosity_integral(cell_index, measure);
-    const double tau                = step_stabilisation_parameter(cell_index,
+    const LinearCellViscosity viscosity = linear_cell_viscosity(cell_index);
+    const double              tau       = step_stabilisation_parameter(cell_index,
                                                     data.longest_edge,
-                                                    viscosity_integral / measure);
+                                                    viscosity.integral / viscosity.measure);
     scratch.matrix = 0.;
     scratch.rhs    = 0.;
-    add_linear_element_terms(data, with_viscous_block ? viscosity_integral : 0., measure, tau);
-    return viscosity_integral;
+    add_linear_element_terms(data,
+                             with_viscous_block ? viscosity.integral : 0.,
+                             viscosity.measure,
+                             tau);
+    return viscosity;
   }
 
 
@@ -1193,7 +1192,8 @@ namespace PFEM
         cell_viscosity_integral.resize(n_cells);
         for (unsigned int c = 0; c < n_cells; ++c)
           {
-            cell_viscosity_integral[c] = assemble_linear_cell(c, /*with_viscous_block=*/false);
+            cell_viscosity_integral[c] =
+              assemble_linear_cell(c, /*with_viscous_block=*/false).integral;
             add_cell_to_system(c, linear_cells[c].has_constrained_dof, arrays);
           }
         fixed_matrix_values.assign(arrays.value, arrays.value + n_entries);
@@ -1206,14 +1206,17 @@ namespace PFEM
       }
     for (unsigned int c = 0; c < n_cells; ++c)
       {
-        if (!first_iteration)
+        // The first iteration has the integral already, but the Newton term
+        // needs the rest of the cell's viscosity too.
+        std::optional<LinearCellViscosity> viscosity;
+        if (!first_iteration || uses_newton_term())
           {
-            double measure             = 0.;
-            cell_viscosity_integral[c] = linear_cell_viscosity_integral(c, measure);
+            viscosity                  = linear_cell_viscosity(c);
+            cell_viscosity_integral[c] = viscosity->integral;
           }
         add_linear_viscous_block(c, cell_viscosity_integral[c], arrays);
         if (uses_newton_term())
-          add_linear_tangent_block(c, arrays);
+          add_linear_tangent_block(c, *viscosity, arrays);
       }
   }
 
@@ -1327,10 +1330,10 @@ namespace PFEM
         else
           for (unsigned int c = 0; c < linear_cells.size(); ++c)
             {
-              assemble_linear_cell(c);
+              const LinearCellViscosity viscosity = assemble_linear_cell(c);
               add_cell_to_system(c, linear_cells[c].has_constrained_dof, arrays);
               if (uses_newton_term())
-                add_linear_tangent_block(c, arrays);
+                add_linear_tangent_block(c, viscosity, arrays);
             }
         system_matrix.compress(VectorOperation::add);
         system_rhs.compress(VectorOperation::add);

@@ -848,8 +848,9 @@ namespace PFEM
   // The volume correction (Remeshing/Volume correction time T > 0): the
   // remeshing adds area where the alpha shape closes gaps at the free
   // surface and removes it where it opens them. The mass equation then
-  // imposes div v = -(A/A_0 - 1)/T everywhere, which returns that area over
-  // about T; A leaves out the cells at a lifted door, as the area change of
+  // imposes a mean div v = -(A/A_0 - 1)/T, which returns that area over
+  // about T (the flow solver shares it out as Volume correction weighting
+  // says); A leaves out the cells at a lifted door, as the area change of
   // summary.csv does.
   double
   PFEMProblem::volume_correction_rate() const

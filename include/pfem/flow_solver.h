@@ -320,8 +320,9 @@ namespace PFEM
 
     /// The P1-P1 cell matrix and right-hand side from linear_cells and the
     /// iterate: no FEValues, no DoF lookup. Without the viscous block if
-    /// with_viscous_block is false. Returns the cell's viscosity integral.
-    double
+    /// with_viscous_block is false. Returns the cell's viscosity.
+    struct LinearCellViscosity;
+    LinearCellViscosity
     assemble_linear_cell(const unsigned int cell_index, const bool with_viscous_block = true);
 
     /// The viscosity of P1-P1 cell cell_index at the iterate: its integral
@@ -339,10 +340,9 @@ namespace PFEM
     LinearCellViscosity
     linear_cell_viscosity(const unsigned int cell_index) const;
 
-    /// The integral of the viscosity over P1-P1 cell cell_index, from the
-    /// iterate; its measure in `measure`.
-    double
-    linear_cell_viscosity_integral(const unsigned int cell_index, double &measure) const;
+    /// The constant velocity gradient of P1-P1 cell cell_index in `values`.
+    Tensor<2, dim>
+    linear_cell_velocity_gradient(const unsigned int cell_index, const Vector<double> &values) const;
 
     /// Whether the later Picard iterations re-add only the viscous block
     /// (Flow solver/Reassemble viscous part only, and it applies).
@@ -426,7 +426,9 @@ namespace PFEM
     /// the iterate to the right-hand side, so that the solution is the next
     /// (damped) Newton iterate.
     void
-    add_linear_tangent_block(const unsigned int cell_index, const SystemArrays &arrays);
+    add_linear_tangent_block(const unsigned int         cell_index,
+                             const LinearCellViscosity &viscosity,
+                             const SystemArrays        &arrays);
 
     /// Where each entry of the cell matrix goes in the CSR values (found
     /// once per mesh). `constrained` flags the local DoFs (nullptr: none);
