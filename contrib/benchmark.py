@@ -7,15 +7,18 @@
    and 3.65 mm to t = 0.3 s, against the peer code of issue 4.
 3. The column collapse at 1.5 mm: the first --column-steps steps of KCl
    test 1 (overhead ratio) and, with --full-column, the whole mesh-study
-   column (one run, not repeated).
+   column (one run, not repeated), also with a kept mesh
+   (--remesh-displacements) and larger steps at rest (--rest-time-steps).
 All on one thread, with Output/Timing on; reads timing.csv, summary.csv and
 the peak resident memory (/usr/bin/time -v).
 
 Usage: contrib/benchmark.py [--build build] [--end-time 0.05] [--cases 39,77]
                             [--repeat 3] [--column-steps 150] [--full-column]
+                            [--remesh-displacements 0.25] [--rest-time-steps 1e-3]
 """
 import argparse
 import csv
+import itertools
 import math
 import os
 import platform
@@ -136,46 +139,55 @@ def koshizuka_table(binary, workdir):
     return lines
 
 
-def column_table(binary, workdir, column_steps, full_column, remesh_displacements):
+def column_table(binary, workdir, column_steps, full_column, remesh_displacements,
+                 rest_time_steps):
     """Issue 4's column targets: the overhead ratio (step wall time over
     linear-solve time) on the first steps of KCl test 1, and optionally the
     whole mesh-study column at 1.5 mm against the 60 s target. Each case runs
     with a remesh every step, then with each of remesh_displacements (the
-    mesh kept until a particle has moved that fraction of h)."""
+    mesh kept until a particle has moved that fraction of h); the whole
+    column also with each of rest_time_steps (the maximum time step once the
+    deposit is at rest)."""
     lines = ["", "## Column collapse", "",
              f"Flow formulation, 1.5 mm, one thread; KCl test 1: fastest of {REPEAT} runs, "
              "the mesh-study column: one run. "
              "Overhead ratio: wall time of the steps over the time of their linear solves "
              "(target of issue 4: at most 1.5).", "",
-             "| scene | remesh displacement | steps | remeshes | nonlinear iterations | "
-             "l_inf [mm] | h_inf [mm] | " + " | ".join(COLUMN_PHASES) +
+             "| scene | remesh displacement | dt at rest [s] | steps | remeshes | "
+             "nonlinear iterations | l_inf [mm] | h_inf [mm] | " + " | ".join(COLUMN_PHASES) +
              " | total [s] | overhead ratio | peak RSS [MB] |",
-             "|" + "---|" * (len(COLUMN_PHASES) + 10)]
+             "|" + "---|" * (len(COLUMN_PHASES) + 11)]
     scenes = [("kcl_test01",
-               f"subsection Time stepping\n  set Maximum steps = {column_steps}\nend\n", REPEAT)]
+               f"subsection Time stepping\n  set Maximum steps = {column_steps}\nend\n", REPEAT,
+               [0.])]
     if full_column:
-        scenes.append(("mesh_study_1p5mm", "", 1))
-    for name, extra, repeat in scenes:
-        for f in [0.] + remesh_displacements:
+        scenes.append(("mesh_study_1p5mm", "", 1, [0.] + rest_time_steps))
+    for name, extra, repeat, rest_steps in scenes:
+        for f, rest in itertools.product([0.] + remesh_displacements, rest_steps):
             scene = os.path.join(ROOT, "prm", "column_collapse", name + ".prm")
             more = extra + "subsection Output\n  set VTU interval = 0\nend\n" + \
-                f"subsection Remeshing\n  set Remesh displacement = {f:g}\nend\n"
-            outdir = os.path.join(workdir, f"{name}_{f:g}")
+                f"subsection Remeshing\n  set Remesh displacement = {f:g}\nend\n" + \
+                f"subsection Time stepping\n  set Maximum time step at rest = {rest:g}\nend\n"
+            outdir = os.path.join(workdir, f"{name}_{f:g}_{rest:g}")
             summary, timing, rss_kb = run_scene(binary, scene, outdir, more, repeat)
             total = float(timing["total"])
             ratio = total / float(timing["3c linear solve"])
             lines.append(
                 f"| {name}{'' if name != 'kcl_test01' else f' (first {column_steps} steps)'}"
-                f" | {f:g} | {summary['steps']} | {summary['remeshes']}"
+                f" | {f:g} | {f'{rest:g}' if rest > 0 else 'off'}"
+                f" | {summary['steps']} | {summary['remeshes']}"
                 f" | {summary['nonlinear_iterations']}"
                 f" | {1e3 * float(summary['l_inf_m']):.1f} | {1e3 * float(summary['h_inf_m']):.1f}"
                 " | " + " | ".join(f"{float(timing.get(p, 0.)):.2f}" for p in COLUMN_PHASES) +
                 f" | {total:.1f} | {ratio:.2f} | {rss_kb / 1024:.0f} |")
-            print(f"{name}, remesh displacement {f:g}: {total:.1f} s, overhead ratio {ratio:.2f}",
-                  flush=True)
+            print(f"{name}, remesh displacement {f:g}, dt at rest {rest:g}: {total:.1f} s, "
+                  f"overhead ratio {ratio:.2f}", flush=True)
     lines += ["", "Remeshes: new meshes (Delaunay, alpha shape, DoFs) after the first one "
               "(`remeshes` of summary.csv); with a remesh displacement f > 0 the other steps "
-              "move the last mesh with the particles (`Remeshing/Remesh displacement`).",
+              "move the last mesh with the particles (`Remeshing/Remesh displacement`). "
+              "dt at rest: `Time stepping/Maximum time step at rest` (off: dt_max "
+              "throughout), the bound of the step once no particle is faster than the rest "
+              "speed (1 mm/s).",
               "", "Phases in seconds. The whole mesh-study column (a_i = 10, t/tau_c = 4, "
               "dt_max 1e-4 s) has the target of 60 s (issue 4)." if full_column else
               "The whole mesh-study column: `--full-column` (about 10 minutes)."]
@@ -200,6 +212,9 @@ def main():
                         help="steps of the KCl test 1 column for the overhead ratio")
     parser.add_argument("--full-column", action="store_true",
                         help="also time the whole mesh-study column at 1.5 mm (one run)")
+    parser.add_argument("--rest-time-steps", default="1e-3",
+                        help="the whole column also runs with these Time stepping/Maximum "
+                             "time step at rest values (comma-separated; empty: none)")
     parser.add_argument("--remesh-displacements", default="0.25",
                         help="column cases also run with these Remeshing/Remesh displacement "
                              "values (comma-separated; empty: none)")
@@ -213,7 +228,8 @@ def main():
     with tempfile.TemporaryDirectory() as workdir:
         koshizuka = koshizuka_table(binary, workdir)
         column = column_table(binary, workdir, args.column_steps, args.full_column,
-                              [float(f) for f in args.remesh_displacements.split(",") if f])
+                              [float(f) for f in args.remesh_displacements.split(",") if f],
+                              [float(r) for r in args.rest_time_steps.split(",") if r])
         for label, variant in VARIANTS.items():
             for n in cases:
                 h, summary, timing, rss_kb = run_case(binary, n, args.end_time, workdir,
@@ -235,7 +251,9 @@ def main():
              (f" --end-time {args.end_time}" if args.end_time != 0.05 else "") +
              (" --full-column" if args.full_column else "") +
              (f" --remesh-displacements {args.remesh_displacements}"
-              if args.remesh_displacements != "0.25" else "") + "`", "",
+              if args.remesh_displacements != "0.25" else "") +
+             (f" --rest-time-steps {args.rest_time_steps}"
+              if args.full_column and args.rest_time_steps != "1e-3" else "") + "`", "",
              f"Milliseconds per time step (mean over the run), by phase, of the fastest of "
              f"{REPEAT} runs of each case:", ""]
     header = ["solver", "a/h", "h [mm]", "material particles", "mesh nodes", "cells",

@@ -3,7 +3,8 @@
 
 Around a base point, every knob is varied one at a time (spacing, dt_max,
 discretisation, nonlinear tolerance, alpha, nonlinear solver, regularisation,
-remesh displacement, free-surface alpha, nonlinear velocity scale;
+remesh displacement, free-surface alpha, nonlinear velocity scale, volume
+correction, Newton fraction, maximum time step at rest;
 --grid full takes their product instead). Each run writes one row of
 <out>/tradeoff.csv: wall time, steps, nonlinear iterations, l_inf, h_inf, the
 profile difference to the reference run (the finest point of the grid: the
@@ -57,6 +58,7 @@ def knobs(spacings, quick):
         ("v_scale", "Flow solver/Nonlinear velocity scale", ["0", "1e-3", "1e-2"], "0"),
         ("volume_correction", "Remeshing/Volume correction time", ["0", "0.01"], "0"),
         ("newton", "Flow solver/Newton fraction", ["0", "0.5"], "0"),
+        ("dt_rest", "Time stepping/Maximum time step at rest", ["0", "1e-3"], "0"),
     ]
     if quick:
         all_knobs = [k for k in all_knobs if k[0] not in ("discretisation", "eps_min")]
@@ -90,7 +92,7 @@ def grid(all_knobs, full, vary=None):
 # Knobs added after the first studies: at these values they are left out of
 # the run labels, so that the runs made before them are still found.
 UNLABELLED_DEFAULTS = {"remesh": "0", "fs_alpha": "0", "v_scale": "0",
-                       "volume_correction": "0", "newton": "0"}
+                       "volume_correction": "0", "newton": "0", "dt_rest": "0"}
 
 
 def label(point):

@@ -10,7 +10,7 @@ namespace PFEM
 {
   namespace
   {
-    constexpr std::uint32_t checkpoint_version = 6;
+    constexpr std::uint32_t checkpoint_version = 7;
     const std::string       checkpoint_magic   = "pfem-checkpoint";
 
     template <typename T>
@@ -142,6 +142,7 @@ namespace PFEM
       field(state.remeshes);
       field(state.initial_area);
       field(state.last_time_step);
+      field(state.has_flowed);
       field(state.wall_time);
       field(state.time_series_bytes);
       field(state.vtu_records);

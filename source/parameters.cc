@@ -379,6 +379,21 @@ namespace PFEM
                         "1e-3",
                         Patterns::Double(0.),
                         "Upper bound dt_max of the adaptive time step [s].");
+      prm.declare_entry("Maximum time step at rest",
+                        "0",
+                        Patterns::Double(0.),
+                        "Upper bound of the time step once the flow has come "
+                        "to rest: after some particle has reached the rest "
+                        "speed, while no particle is faster than it, dt grows "
+                        "(by the step growth factor per step) up to this "
+                        "bound instead of dt_max [s]. 0: off, dt_max "
+                        "throughout. The steps of a deposit at rest cost more "
+                        "nonlinear iterations than those of the flow.");
+      prm.declare_entry("Rest speed",
+                        "1e-3",
+                        Patterns::Double(0.),
+                        "With a maximum time step at rest: the flow is at rest "
+                        "while no particle is faster than this [m/s].");
       prm.declare_entry("Minimum time step",
                         "1e-7",
                         Patterns::Double(0.),
@@ -698,6 +713,8 @@ namespace PFEM
     prm.enter_subsection("Time stepping");
     time.end_time       = prm.get_double("End time");
     time.max_time_step  = prm.get_double("Maximum time step");
+    time.rest_time_step = prm.get_double("Maximum time step at rest");
+    time.rest_speed     = prm.get_double("Rest speed");
     time.min_time_step  = prm.get_double("Minimum time step");
     time.max_steps      = prm.get_integer("Maximum steps");
     time.growth_factor  = prm.get_double("Step growth factor");
@@ -812,12 +829,20 @@ namespace PFEM
             "Time stepping/Minimum time step",
             time.min_time_step,
             "must be > 0 and <= Maximum time step");
-    require(remeshing.volume_correction_time == 0. ||
-              remeshing.volume_correction_time >= time.max_time_step,
-            "Remeshing/Volume correction time",
-            remeshing.volume_correction_time,
+    require(time.rest_time_step == 0. || time.rest_time_step >= time.max_time_step,
+            "Time stepping/Maximum time step at rest",
+            time.rest_time_step,
             "must be 0 (off) or at least Time stepping/Maximum time step = " +
               number_text(time.max_time_step) + " [s]");
+    require(time.rest_speed > 0, "Time stepping/Rest speed", time.rest_speed, "must be > 0 [m/s]");
+    const double longest_step = std::max(time.max_time_step, time.rest_time_step);
+    require(remeshing.volume_correction_time == 0. ||
+              remeshing.volume_correction_time >= longest_step,
+            "Remeshing/Volume correction time",
+            remeshing.volume_correction_time,
+            "must be 0 (off) or at least the longest time step (Time stepping/Maximum "
+            "time step, or Maximum time step at rest) = " +
+              number_text(longest_step) + " [s]");
     if (remeshing.volume_correction_time > 0. && remeshing.volume_correction_by_strain_rate &&
         solver.discretisation != Discretisation::p1p1_pspg)
       throw InputError("Remeshing/Volume correction weighting = strain rate needs "

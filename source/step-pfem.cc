@@ -176,6 +176,8 @@ namespace PFEM
     particle_pair(const unsigned int vertex_a, const unsigned int vertex_b) const;
     double
     stable_time_step() const;
+    bool
+    flow_is_at_rest(double v_max) const;
     void
     accumulate_strain(const double dt);
     void
@@ -272,6 +274,7 @@ namespace PFEM
     unsigned int total_picard  = 0;
     double       initial_area  = 0.;
     double       last_time_step = 0.; // of the last accepted step
+    bool         has_flowed     = false; // some particle reached the rest speed
     double       area_moved    = 0.; // the old mesh at the new positions
     unsigned int inserted      = 0;
     unsigned int removed       = 0;
@@ -552,15 +555,29 @@ namespace PFEM
 
 
   // dt = min(dt_max, C h / |v|_max): no particle moves more than a fraction C
-  // of the spacing in one step.
+  // of the spacing in one step. Once the flow has come to rest, the bound
+  // dt_max may be the larger one of `Maximum time step at rest`: a deposit
+  // at rest only creeps, and its steps cost more nonlinear iterations than
+  // those of the flow (the relative test meets a creep that changes little).
   double
   PFEMProblem::stable_time_step() const
   {
-    const double v_max = max_particle_speed();
-    const double dt_max = parameters.time.max_time_step;
+    const double v_max  = max_particle_speed();
+    const double dt_max = flow_is_at_rest(v_max) ? parameters.time.rest_time_step :
+                                                   parameters.time.max_time_step;
     return (v_max > 0.) ?
              std::min(dt_max, parameters.time.courant_number * h / v_max) :
              dt_max;
+  }
+
+
+  // At rest: the material has flowed (a column at rest from the start keeps
+  // dt_max) and no particle is faster than the rest speed now.
+  bool
+  PFEMProblem::flow_is_at_rest(const double v_max) const
+  {
+    return parameters.time.rest_time_step > 0. && has_flowed &&
+           v_max < parameters.time.rest_speed;
   }
 
 
@@ -1049,6 +1066,7 @@ namespace PFEM
     state.remeshes          = remeshes;
     state.initial_area      = initial_area;
     state.last_time_step    = last_time_step;
+    state.has_flowed        = has_flowed;
     state.wall_time         = wall_time_before + seconds_since_start();
     state.time_series_bytes = time_series.size();
     state.vtu_records       = vtu_records;
@@ -1081,6 +1099,7 @@ namespace PFEM
     remeshes                        = state.remeshes;
     initial_area                    = state.initial_area;
     last_time_step                  = state.last_time_step;
+    has_flowed                      = state.has_flowed;
     wall_time_before                = state.wall_time;
     time_series_bytes_at_checkpoint = state.time_series_bytes;
     vtu_records                     = state.vtu_records;
@@ -1362,6 +1381,7 @@ namespace PFEM
         move_particles(dt);
         time += dt;
         ++step;
+        has_flowed = has_flowed || max_particle_speed() >= parameters.time.rest_speed;
 
         const bool write_this_step =
           parameters.output.vtu_interval > 0 &&

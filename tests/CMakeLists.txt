@@ -47,6 +47,15 @@ add_test(NAME step_pfem_volume_correction_uniform
           --set "Remeshing/Volume correction weighting=uniform"
           --set "Output/Directory=volume_correction_uniform" --overwrite
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# A column at rest from the start (the door kept closed) never flowed, so
+# it keeps dt_max with `Maximum time step at rest` on: the same 691 steps
+# as tests/column_at_rest.prm, within the same creep bound.
+add_test(NAME step_pfem_rest_step_never_flowed
+  COMMAND step-pfem ${CMAKE_CURRENT_SOURCE_DIR}/column_at_rest.prm
+          --set "Time stepping/Maximum time step at rest=5e-3"
+          --set "Checks/Bounds=steps >= 691; steps <= 691; max_displacement_m <= 2.5e-5"
+          --set "Output/Directory=rest_step_never_flowed" --overwrite
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 # A preset file read after the scene sets the bounds (printed as "check ...")
 # and an end time of 10 steps; --set comes last and cuts it to 3 steps.
 add_test(NAME step_pfem_preset

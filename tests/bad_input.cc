@@ -77,6 +77,16 @@ main(int argc, char **argv)
   check_rejected("volume_correction_below_time_step",
                  "subsection Remeshing\n  set Volume correction time = 1e-6\nend\n"
                  "subsection Time stepping\n  set Maximum time step = 1e-4\nend\n");
+  check_rejected("volume_correction_below_rest_time_step",
+                 "subsection Remeshing\n  set Volume correction time = 1e-3\nend\n"
+                 "subsection Time stepping\n  set Maximum time step = 1e-4\n"
+                 "  set Maximum time step at rest = 1e-2\nend\n");
+  check_rejected("rest_time_step_below_time_step",
+                 "subsection Time stepping\n  set Maximum time step = 1e-4\n"
+                 "  set Maximum time step at rest = 1e-5\nend\n");
+  check_rejected("zero_rest_speed",
+                 "subsection Time stepping\n  set Maximum time step at rest = 1e-3\n"
+                 "  set Rest speed = 0\nend\n");
   check_rejected("volume_correction_by_strain_rate_with_taylor_hood",
                  "subsection Remeshing\n  set Volume correction time = 0.01\nend\n"
                  "subsection Flow solver\n  set Discretisation = Taylor-Hood\nend\n");

@@ -25,6 +25,7 @@ namespace PFEM
     unsigned int remeshes     = 0;
     double       initial_area = 0.;
     double       last_time_step = 0.; ///< of the last accepted step
+    bool         has_flowed     = false; ///< a particle reached the rest speed
     double       wall_time      = 0.; ///< [s] of the run so far, all its parts
 
     /// Length in bytes of time_series.csv at the checkpoint.

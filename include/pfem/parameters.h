@@ -132,6 +132,8 @@ namespace PFEM
     {
       double        end_time;
       double        max_time_step;
+      double        rest_time_step; ///< dt_max once the flow is at rest; 0: off
+      double        rest_speed;     ///< [m/s] the flow is at rest below this
       double        min_time_step;
       unsigned int  max_steps; ///< 0: no limit
       double        courant_number;
