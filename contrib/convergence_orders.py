@@ -59,8 +59,11 @@ def main():
         return "h_%gmm_dt_%g" % point
 
     def settings(point):
+        # dt_max throughout (the scene's larger steps at rest off): the
+        # order in dt is that of dt_max.
         return ["Remeshing/Particle spacing=%g" % (1e-3 * point[0]),
-                "Time stepping/Maximum time step=%g" % point[1]]
+                "Time stepping/Maximum time step=%g" % point[1],
+                "Time stepping/Maximum time step at rest=0"]
 
     unique = sorted({p for points in sequences.values() for p in points})
     rows = validate_columns.run_many(

@@ -24,7 +24,10 @@ from validate_columns import read_csv, write_document  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BASE = os.path.join(ROOT, "prm", "column_collapse", "kcl_test01.prm")
-COARSE = ["Remeshing/Particle spacing=5e-3", "Time stepping/Maximum time step=5e-4"]
+# dt_max throughout (the scene's larger steps at rest off), as when the
+# table was made: the time-step cases probe dt_max itself.
+COARSE = ["Remeshing/Particle spacing=5e-3", "Time stepping/Maximum time step=5e-4",
+          "Time stepping/Maximum time step at rest=0"]
 SMALL_COLUMN = ["Scene/Block width=0.01", "Scene/Block height=0.01"]
 
 # name, what it probes, overrides (applied after COARSE)

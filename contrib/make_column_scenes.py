@@ -64,8 +64,12 @@ subsection Remeshing
 end
 
 # The publication's dt_max; the end time comes from Normalised end time.
+# Once the deposit is at rest (no particle faster than the rest speed,
+# 1 mm/s) the step may grow to 1 ms: the same deposit in fewer steps
+# (doc/results.md, "Larger steps at rest"; 0 switches it off).
 subsection Time stepping
-  set Maximum time step = 1e-4
+  set Maximum time step         = 1e-4
+  set Maximum time step at rest = 1e-3
 end
 
 # Where the results go; ParaView files every 200 steps.
