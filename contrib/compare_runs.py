@@ -1,0 +1,96 @@
+#!/usr/bin/python3
+"""Compare the runs of the same scenes in two run directories, A and B.
+
+A and B are label directories of contrib/validate_columns.py
+(<out>/<label>/), each with one <scene>/ per run. Per scene the table
+gives steps, step cuts, nonlinear iterations, l_inf, h_inf and the volume
+change of A and B, the time of B's first step longer than --dt-max (if
+any), whether the time series agree (time, dt, iterations) up to that step,
+and the wall times.
+--slow-share S: also the share of A's nonlinear iterations in steps in
+which no particle is faster than S [m/s].
+
+Usage: contrib/compare_runs.py A B SCENE... [--dt-max 1e-4] [--slow-share 1e-3]
+           [--table FILE.md]
+"""
+import argparse
+import csv
+import os
+
+
+def summary(run):
+    with open(os.path.join(run, "summary.csv")) as f:
+        return {row[0]: row[1] for row in csv.reader(f)}
+
+
+def time_series(run):
+    with open(os.path.join(run, "time_series.csv")) as f:
+        return list(csv.DictReader(f))
+
+
+def first_longer_step(rows, dt_max):
+    """Index of the first row whose dt exceeds dt_max, or None."""
+    return next((i for i, r in enumerate(rows) if float(r["dt_s"]) > dt_max * (1 + 1e-6)),
+                None)
+
+
+def agree_before(a, b, end):
+    keys = ("time_s", "dt_s", "nonlinear_iterations")
+    return all(a[i][k] == b[i][k] for i in range(min(end, len(a), len(b))) for k in keys)
+
+
+def slow_iterations(rows, speed):
+    return sum(float(r["nonlinear_iterations"]) for r in rows
+               if float(r["max_velocity_m_s"]) < speed)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("a")
+    parser.add_argument("b")
+    parser.add_argument("scenes", nargs="+")
+    parser.add_argument("--dt-max", type=float, default=1e-4)
+    parser.add_argument("--slow-share", type=float, default=None)
+    parser.add_argument("--table", default=None)
+    args = parser.parse_args()
+
+    lines = ["| scene | steps A / B | step cuts A / B | iterations A / B | change | "
+             "l_inf A / B [mm] | "
+             "h_inf A / B [mm] | volume change A / B | B's first longer step at t [s] | "
+             "identical before | wall time A / B [s] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    total_a = total_b = slow_a = 0.
+    for scene in args.scenes:
+        name = os.path.splitext(os.path.basename(scene))[0]
+        run_a, run_b = os.path.join(args.a, name), os.path.join(args.b, name)
+        sa, sb = summary(run_a), summary(run_b)
+        ta, tb = time_series(run_a), time_series(run_b)
+        first = first_longer_step(tb, args.dt_max)
+        ia, ib = int(sa["nonlinear_iterations"]), int(sb["nonlinear_iterations"])
+        total_a, total_b = total_a + ia, total_b + ib
+        if args.slow_share is not None:
+            slow_a += slow_iterations(ta, args.slow_share)
+        lines.append(
+            f"| {name} | {sa['steps']} / {sb['steps']} | {sa['step_cuts']} / {sb['step_cuts']} | "
+            f"{ia} / {ib} | {100 * (ib / ia - 1):+.0f}% | "
+            f"{1e3 * float(sa['l_inf_m']):.3f} / {1e3 * float(sb['l_inf_m']):.3f} | "
+            f"{1e3 * float(sa['h_inf_m']):.3f} / {1e3 * float(sb['h_inf_m']):.3f} | "
+            f"{100 * float(sa['area_change_rel']):+.2f}% / {100 * float(sb['area_change_rel']):+.2f}% | "
+            f"{tb[first]['time_s'] if first is not None else '-'} | "
+            f"{'yes' if agree_before(ta, tb, first if first is not None else len(tb)) else 'NO'} | "
+            f"{float(sa['wall_time_s']):.0f} / {float(sb['wall_time_s']):.0f} |")
+    lines += ["", f"Nonlinear iterations in all: {total_a:.0f} (A) and {total_b:.0f} (B), "
+              f"{100 * (total_b / total_a - 1):+.1f}%."]
+    if args.slow_share is not None:
+        lines.append(f"Share of A's iterations in steps with no particle faster than "
+                     f"{args.slow_share:g} m/s: {100 * slow_a / total_a:.1f}% "
+                     f"({slow_a:.0f} of {total_a:.0f}).")
+    text = "\n".join(lines) + "\n"
+    if args.table:
+        with open(args.table, "w") as f:
+            f.write(text)
+    print(text, end="")
+
+
+if __name__ == "__main__":
+    main()
