@@ -63,7 +63,8 @@ def main():
 
     lines = ["# Calibration cases", "",
              "Tests 1-3 of each material with the published constants (not re-tuned), "
-             "h = 1.5 mm, dt_max = 1e-4 s, t/tau_c = 4, door removed at t = 0%s. "
+             "h = 1.5 mm, dt_max = 1e-4 s (up to 1 ms once the deposit is at rest: the scenes' "
+             "`Maximum time step at rest`), t/tau_c = 4, door removed at t = 0%s. "
              % "".join(", " + o for o in args.overrides) +
              "Written by `contrib/calibrate.py`. Wall times: one thread per run, two runs "
              "sharing the two cores of the machine (%s)." % machine(), "",

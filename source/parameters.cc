@@ -547,9 +547,10 @@ namespace PFEM
                         "tolerance, at most 20 iterations) preconditioned by "
                         "the LDLT factor of an earlier iteration, and "
                         "refactorise only when that fails. false: factorise "
-                        "every iteration. Measured on a 1.5 mm column: "
-                        "BiCGSTAB takes 8-20 iterations, which costs as much "
-                        "as a new factorisation (doc/benchmarks.md).");
+                        "every iteration. Measured on the 1.5 mm mesh-study "
+                        "column: BiCGSTAB often takes 8-20 iterations, and the "
+                        "linear solves take four times as long as with a "
+                        "factorisation per iteration (doc/benchmark_notes.md).");
       prm.declare_entry("Direct backward error",
                         "1e-12",
                         Patterns::Double(0.),
