@@ -5,7 +5,7 @@ Around a base point, every knob is varied one at a time (spacing, dt_max,
 discretisation, nonlinear tolerance, alpha, nonlinear solver, regularisation,
 remesh displacement, free-surface alpha, nonlinear velocity scale, volume
 correction, Newton fraction, maximum time step at rest;
---grid full takes their product instead). Each run writes one row of
+--grid full takes the product of the varied knobs' values instead). Each run writes one row of
 <out>/tradeoff.csv: wall time, steps, nonlinear iterations, l_inf, h_inf, the
 profile difference to the reference run (the finest point of the grid: the
 smallest spacing, dt and tolerance), the volume change and the error against
@@ -17,7 +17,8 @@ Usage: contrib/tradeoff_study.py SCENE.prm [--jobs N] [--build DIR] [--out DIR]
            [--vary KNOB,...]
 --quick: a coarse demonstration grid (spacings 5 and 3 mm) that runs in minutes.
 --vary: vary only the named knobs (with the base point and the reference run);
-the table and figure then get the knob names as a suffix.
+the table and figure then get the knob names as a suffix (and "_full" with
+--grid full).
 """
 import argparse
 import csv
@@ -71,12 +72,15 @@ def base_point(all_knobs):
 
 def grid(all_knobs, full, vary=None):
     """The runs, and the reference: the base point with the smallest spacing,
-    time step and tolerance of the grid. vary: the knobs to vary (None: all)."""
+    time step and tolerance of the grid. vary: the knobs to vary (None: all);
+    full: every combination of their values, the other knobs at the base
+    point."""
     base = base_point(all_knobs)
     points = []
     if full:
-        for values in itertools.product(*[v for _, _, v, _ in all_knobs]):
-            points.append(dict(zip([n for n, _, _, _ in all_knobs], values)))
+        varied = [k for k in all_knobs if vary is None or k[0] in vary]
+        for values in itertools.product(*[v for _, _, v, _ in varied]):
+            points.append(dict(base, **dict(zip([n for n, _, _, _ in varied], values))))
     else:
         points.append(dict(base))
         for name, _, values, b in all_knobs:
@@ -155,17 +159,17 @@ def main():
         sys.exit("--vary: unknown knob(s) %s; known: %s" % (
             ", ".join(unknown), ", ".join(name for name, _, _, _ in all_knobs)))
     points, finest = grid(all_knobs, args.grid == "full", vary or None)
-    suffix = ("_quick" if args.quick else "") + "".join("_" + k for k in sorted(vary))
+    suffix = (("_quick" if args.quick else "") + "".join("_" + k for k in sorted(vary)) +
+              ("_full" if args.grid == "full" else ""))
     points += [dict(base_point(all_knobs), h=h) for h in args.extra_spacings.split(",") if h]
     entries = {name: entry for name, entry, _, _ in all_knobs}
     scene_name = os.path.splitext(os.path.basename(args.scene))[0]
     out = os.path.join(args.out, scene_name)
 
-    rows = []
-    for point in points:
-        overrides = ["%s=%s" % (entries[k], v) for k, v in point.items()]
-        rows += validate_columns.run_all([args.scene], label(point), overrides, args.jobs,
-                                         args.build, out, rerun=False)
+    # All points in one pool, so that --jobs runs go at a time.
+    tasks = [(args.scene, label(point), ["%s=%s" % (entries[k], v) for k, v in point.items()], ())
+             for point in points]
+    rows = validate_columns.run_many(tasks, args.jobs, args.build, out)
     reference = os.path.join(out, label(finest), scene_name)
 
     table, failed = [], []
@@ -208,14 +212,17 @@ def main():
 
     md = os.path.join(ROOT, "doc", "tradeoff_%s%s.md" % (scene_name, suffix))
     lines = ["# Speed-accuracy trade: %s%s" % (scene_name, " (quick grid)" if args.quick else ""), "",
-             "Written by `contrib/tradeoff_study.py %s%s%s%s%s`. One knob varied at a time "
-             "around the base point; the reference is the finest run of the grid%s. Pareto "
+             "Written by `contrib/tradeoff_study.py %s%s%s%s%s%s`. %s; the reference is the "
+             "finest run of the grid%s. Pareto "
              "front (wall time against profile difference) marked with *. Figure: `%s`. "
              "Machine: %s." % (
                  os.path.relpath(args.scene, ROOT), " --quick" if args.quick else "",
                  "" if args.quick else " --spacings " + args.spacings,
                  " --extra-spacings " + args.extra_spacings if args.extra_spacings else "",
                  " --vary " + args.vary if vary else "",
+                 " --grid full" if args.grid == "full" else "",
+                 "Every combination of the varied knobs' values, the others at the base point"
+                 if args.grid == "full" else "One knob varied at a time around the base point",
                  " (the extra spacings are not part of it)" if args.extra_spacings else "",
                  os.path.relpath(png, ROOT), machine()), "",
              "| " + " | ".join(columns) + " | front |", "|" + "---|" * (len(columns) + 1)]
