@@ -14,18 +14,11 @@ Usage: contrib/compare_runs.py A B SCENE... [--dt-max 1e-4] [--slow-share 1e-3]
            [--table FILE.md]
 """
 import argparse
-import csv
 import os
+import sys
 
-
-def summary(run):
-    with open(os.path.join(run, "summary.csv")) as f:
-        return {row[0]: row[1] for row in csv.reader(f)}
-
-
-def time_series(run):
-    with open(os.path.join(run, "time_series.csv")) as f:
-        return list(csv.DictReader(f))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from validate_columns import read_csv, read_summary  # noqa: E402
 
 
 def first_longer_step(rows, dt_max):
@@ -63,22 +56,24 @@ def main():
     for scene in args.scenes:
         name = os.path.splitext(os.path.basename(scene))[0]
         run_a, run_b = os.path.join(args.a, name), os.path.join(args.b, name)
-        sa, sb = summary(run_a), summary(run_b)
-        ta, tb = time_series(run_a), time_series(run_b)
+        sa, sb = read_summary(run_a), read_summary(run_b)
+        ta = read_csv(os.path.join(run_a, "time_series.csv"))
+        tb = read_csv(os.path.join(run_b, "time_series.csv"))
         first = first_longer_step(tb, args.dt_max)
-        ia, ib = int(sa["nonlinear_iterations"]), int(sb["nonlinear_iterations"])
+        ia, ib = sa["nonlinear_iterations"], sb["nonlinear_iterations"]
         total_a, total_b = total_a + ia, total_b + ib
         if args.slow_share is not None:
             slow_a += slow_iterations(ta, args.slow_share)
         lines.append(
-            f"| {name} | {sa['steps']} / {sb['steps']} | {sa['step_cuts']} / {sb['step_cuts']} | "
-            f"{ia} / {ib} | {100 * (ib / ia - 1):+.0f}% | "
-            f"{1e3 * float(sa['l_inf_m']):.3f} / {1e3 * float(sb['l_inf_m']):.3f} | "
-            f"{1e3 * float(sa['h_inf_m']):.3f} / {1e3 * float(sb['h_inf_m']):.3f} | "
-            f"{100 * float(sa['area_change_rel']):+.2f}% / {100 * float(sb['area_change_rel']):+.2f}% | "
+            f"| {name} | {sa['steps']:.0f} / {sb['steps']:.0f} | "
+            f"{sa['step_cuts']:.0f} / {sb['step_cuts']:.0f} | "
+            f"{ia:.0f} / {ib:.0f} | {100 * (ib / ia - 1):+.0f}% | "
+            f"{1e3 * sa['l_inf_m']:.3f} / {1e3 * sb['l_inf_m']:.3f} | "
+            f"{1e3 * sa['h_inf_m']:.3f} / {1e3 * sb['h_inf_m']:.3f} | "
+            f"{100 * sa['area_change_rel']:+.2f}% / {100 * sb['area_change_rel']:+.2f}% | "
             f"{tb[first]['time_s'] if first is not None else '-'} | "
             f"{'yes' if agree_before(ta, tb, first if first is not None else len(tb)) else 'NO'} | "
-            f"{float(sa['wall_time_s']):.0f} / {float(sb['wall_time_s']):.0f} |")
+            f"{sa['wall_time_s']:.0f} / {sb['wall_time_s']:.0f} |")
     lines += ["", f"Nonlinear iterations in all: {total_a:.0f} (A) and {total_b:.0f} (B), "
               f"{100 * (total_b / total_a - 1):+.1f}%."]
     if args.slow_share is not None:

@@ -100,9 +100,7 @@ def main():
     for s, row in zip(spacings, rows):
         run_dir = os.path.join(args.out, row["label"], row["scene"])
         if row["outcome"] == "ok":
-            summary = {r["name"]: float(r["value"])
-                       for r in validate_columns.read_csv(os.path.join(run_dir, "summary.csv"))}
-            runs.append((s, run_dir, summary))
+            runs.append((s, run_dir, validate_columns.read_summary(run_dir)))
 
     lines = ["# Mesh study", "",
              "The a_i = 10 column of the publication (l_i = 24 mm, h_i = 240 mm, b1 = 1, "

@@ -26,7 +26,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from validate_columns import ROOT, measured_deposit, read_csv  # noqa: E402
+from validate_columns import ROOT, measured_deposit, read_csv, read_summary  # noqa: E402
 
 
 def read_parameters(run_dir):
@@ -56,7 +56,7 @@ def plot_deposit(run_dir, name):
     prm = read_parameters(run_dir)
     l_i, h_i = float(prm["Scene/Block width"]), float(prm["Scene/Block height"])
     profile = read_csv(os.path.join(run_dir, "profile.csv"))
-    summary = {r["name"]: float(r["value"]) for r in read_csv(os.path.join(run_dir, "summary.csv"))}
+    summary = read_summary(run_dir)
 
     figure, axes = plt.subplots(figsize=(8, 3.2))
     axes.plot([0, 1e3 * l_i, 1e3 * l_i], [1e3 * h_i, 1e3 * h_i, 0], "k--", lw=1,

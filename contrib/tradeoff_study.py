@@ -5,11 +5,12 @@ Around a base point, every knob is varied one at a time (spacing, dt_max,
 discretisation, nonlinear tolerance, alpha, nonlinear solver, regularisation,
 remesh displacement, free-surface alpha, nonlinear velocity scale, volume
 correction, Newton fraction, maximum time step at rest;
---grid full takes the product of the varied knobs' values instead). Each run writes one row of
-<out>/tradeoff.csv: wall time, steps, nonlinear iterations, l_inf, h_inf, the
-profile difference to the reference run (the finest point of the grid: the
-smallest spacing, dt and tolerance), the volume change and the error against
-the measurement where the scene has one. Then doc/tradeoff_<scene>.md and a
+--grid full takes the product of the varied knobs' values instead). Each
+run writes one row of <out>/tradeoff.csv: wall time, steps, nonlinear
+iterations, l_inf, h_inf, the profile difference to the reference run (the
+finest point of the grid: the smallest spacing, dt and tolerance), the
+volume change and the error against the measurement where the scene has
+one. Then doc/tradeoff_<scene>.md and a
 PNG of wall time against error with the Pareto front marked.
 
 Usage: contrib/tradeoff_study.py SCENE.prm [--jobs N] [--build DIR] [--out DIR]

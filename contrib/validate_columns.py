@@ -44,6 +44,11 @@ def read_csv(path):
         return list(csv.DictReader(line for line in f if not line.startswith("#")))
 
 
+def read_summary(run_dir):
+    """The summary.csv of a run as {name: value}, values as floats."""
+    return {r["name"]: float(r["value"]) for r in read_csv(os.path.join(run_dir, "summary.csv"))}
+
+
 def measured_deposit(scene_name):
     """(l_inf_mm, h_inf_mm) measured for a scene named kcl_testNN or
     al2o3_testNN, if it is a calibration experiment; else None."""
@@ -112,8 +117,7 @@ def run_scene(binary, prm_file, directory, overrides, rerun, collect_only=False,
         if status != 0 and not os.path.exists(summary_file):
             last = open(os.path.join(directory, "run.log")).read().strip().splitlines()
             return "failed (exit %d): %s" % (status, last[-1] if last else ""), {}
-    summary = {r["name"]: float(r["value"]) for r in read_csv(summary_file)}
-    return "ok", summary
+    return "ok", read_summary(directory)
 
 
 def table_row(prm_file, label, overrides, outcome, summary):
