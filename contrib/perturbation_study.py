@@ -1,0 +1,178 @@
+#!/usr/bin/python3
+"""How far round-off moves a deposit: each scene with perturbations far below
+any physical meaning.
+
+Every scene runs once as given ("base"), then with gravity 1e-7 m/s^2 higher
+and lower (1e-8 relative) and with Delta t_max 1e-5 relative shorter. These
+change the solution by round-off at first; where the collapse tips a discrete
+decision differently (a remesh, an inserted or removed particle, the last
+iteration of a nonlinear solve), the difference can grow. The spread of the
+runs is the part of a deposit that a single run cannot resolve: differences
+smaller than it (between two settings, or against a measurement) are not
+significant.
+
+Writes one table (--output, default doc/perturbation_study.md, and a .csv next
+to it): per scene and run l_inf, h_inf, their difference to the base run,
+nonlinear iterations, steps and wall time; per scene the range of l_inf and
+h_inf, the spread (max - min) / mean, and the range of the error against the
+measurement where the shared data has one.
+
+Usage: contrib/perturbation_study.py [--set Section/Entry=value]... [--preset FILE.prm]...
+                                     [--label L] [--jobs N] [--build DIR] [--out DIR]
+                                     [--output FILE.md] [--collect-only] SCENE.prm...
+The base runs go first (all scenes in parallel); the perturbed values are read
+from the parameters.prm each base run writes. Runs whose summary.csv exists
+in <out>/<label>/<run>/<scene>/ are not repeated.
+"""
+import argparse
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import validate_columns  # noqa: E402
+from benchmark import machine  # noqa: E402
+
+ROOT = validate_columns.ROOT
+GRAVITY = ("Gravity", "Material/Gravity")
+DT_MAX = ("Maximum time step", "Time stepping/Maximum time step")
+# (run name, entry, function of the base value)
+PERTURBATIONS = [("gravity+1e-7", GRAVITY, lambda g: g + 1e-7),
+                 ("gravity-1e-7", GRAVITY, lambda g: g - 1e-7),
+                 ("dt_max-1e-5", DT_MAX, lambda dt: dt * (1 - 1e-5))]
+COLUMNS = ["scene", "run", "l_inf_mm", "h_inf_mm", "l_inf_vs_base", "h_inf_vs_base",
+           "nonlinear_iterations", "steps", "wall_time_s", "outcome"]
+
+
+def name_of(scene):
+    return os.path.splitext(os.path.basename(scene))[0]
+
+
+def used_value(run_dir, entry):
+    """The value of an entry in the parameters.prm that a run wrote."""
+    text = open(os.path.join(run_dir, "parameters.prm")).read()
+    value = validate_columns.scene_entry(text, entry[0])
+    if value is None:
+        sys.exit("perturbation_study: no '%s' in %s/parameters.prm" % (entry[0], run_dir))
+    return value
+
+
+def percent(value, reference):
+    return "%+.1f%%" % (100 * (value / reference - 1))
+
+
+def scene_rows(scene, runs):
+    """Table rows of one scene, base first; runs: [(run name, outcome,
+    summary)]."""
+    base = runs[0][2]
+    rows = []
+    for run, outcome, summary in runs:
+        row = dict.fromkeys(COLUMNS, "")
+        row.update(scene=name_of(scene), run=run, outcome=outcome)
+        if summary:
+            row.update(l_inf_mm="%.1f" % (1e3 * summary["l_inf_m"]),
+                       h_inf_mm="%.1f" % (1e3 * summary["h_inf_m"]),
+                       nonlinear_iterations="%d" % summary["nonlinear_iterations"],
+                       steps="%d" % summary["steps"],
+                       wall_time_s="%.0f" % summary["wall_time_s"])
+            if base:
+                row.update(l_inf_vs_base=percent(summary["l_inf_m"], base["l_inf_m"]),
+                           h_inf_vs_base=percent(summary["h_inf_m"], base["h_inf_m"]))
+        rows.append(row)
+    return rows
+
+
+def spread_line(scene, runs):
+    """One sentence on the range of l_inf and h_inf over the runs of a scene."""
+    done = [summary for _, _, summary in runs if summary]
+    if len(done) < 2:
+        return "- %s: fewer than two runs finished." % name_of(scene)
+    parts = []
+    measured = validate_columns.measured_deposit(name_of(scene))
+    for index, key in enumerate(("l_inf_mm", "h_inf_mm")):
+        values = [1e3 * summary[key.replace("_mm", "_m")] for summary in done]
+        mean = sum(values) / len(values)
+        text = "%s %.1f–%.1f mm (spread %.1f%%" % (key[:5], min(values), max(values),
+                                                  100 * (max(values) - min(values)) / mean)
+        if measured:
+            text += "; against the measured %g mm: %s to %s" % (
+                measured[index], percent(min(values), measured[index]),
+                percent(max(values), measured[index]))
+        parts.append(text + ")")
+    return "- %s: %s." % (name_of(scene), "; ".join(parts))
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenes", nargs="+")
+    parser.add_argument("--set", action="append", default=[], dest="overrides")
+    parser.add_argument("--preset", action="append", default=[])
+    parser.add_argument("--label", default="default")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--build", default=os.path.join(ROOT, "build"))
+    parser.add_argument("--out", default=os.path.join(ROOT, "output", "perturbation_study"))
+    parser.add_argument("--output", default=os.path.join(ROOT, "doc", "perturbation_study.md"))
+    parser.add_argument("--collect-only", action="store_true",
+                        help="tabulate the runs that exist, run nothing")
+    args = parser.parse_args()
+    scenes = [os.path.abspath(s) for s in args.scenes]
+    presets = [os.path.abspath(p) for p in args.preset]
+
+    def tasks(run, extra):
+        return [(s, os.path.join(args.label, run), args.overrides + extra(s), presets)
+                for s in scenes]
+
+    base = validate_columns.run_many(tasks("base", lambda s: []), args.jobs, args.build,
+                                     args.out, collect_only=args.collect_only)
+
+    def base_dir(scene):
+        return os.path.abspath(os.path.join(args.out, args.label, "base", name_of(scene)))
+
+    finished = [s for s, r in zip(scenes, base) if r["outcome"] == "ok"]
+    perturbed = []
+    for run, entry, change in PERTURBATIONS:
+        perturbed += [(s, os.path.join(args.label, run),
+                       args.overrides + ["%s=%.12g" % (entry[1],
+                                                       change(used_value(base_dir(s), entry)))],
+                       presets) for s in finished]
+    rows = validate_columns.run_many(perturbed, args.jobs, args.build, args.out,
+                                     collect_only=args.collect_only)
+
+    def summary(task, row):
+        if row["outcome"] != "ok":
+            return {}
+        return validate_columns.read_summary(os.path.join(args.out, task[1], name_of(task[0])))
+
+    table, lines = [], []
+    for scene, base_row in zip(scenes, base):
+        runs = [("base", base_row["outcome"],
+                 summary((scene, os.path.join(args.label, "base")), base_row))] + [
+            (os.path.basename(task[1]), row["outcome"], summary(task, row))
+            for task, row in zip(perturbed, rows) if task[0] == scene]
+        table += scene_rows(scene, runs)
+        lines.append(spread_line(scene, runs))
+
+    command = " ".join(["contrib/perturbation_study.py"] +
+                       ["--set '%s'" % o for o in args.overrides] +
+                       ["--preset " + os.path.relpath(p, ROOT) for p in presets] +
+                       ["--label " + args.label, "--jobs %d" % args.jobs,
+                        "--build " + args.build, "--out " + args.out] +
+                       [os.path.relpath(s, ROOT) for s in scenes])
+    document = ["# Round-off perturbations of the deposit", "",
+                "Written by `%s`, one thread per run (%s)." % (command, machine()), "",
+                "Runs: base (as given), gravity 1e-7 m/s^2 higher and lower, "
+                "Delta t_max 1e-5 relative shorter.", "",
+                "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    document += ["| " + " | ".join(str(r[c]) for c in COLUMNS) + " |" for r in table]
+    document += ["", "Range over the runs (spread = (max - min) / mean):", ""] + lines
+    validate_columns.write_document(document, args.output)
+    csv_path = os.path.splitext(args.output)[0] + ".csv"
+    with open(csv_path + ".tmp", "w") as f:
+        f.write(",".join(COLUMNS) + "\n")
+        f.writelines(",".join(str(r[c]) for c in COLUMNS) + "\n" for r in table)
+    os.replace(csv_path + ".tmp", csv_path)
+    print("\n".join(lines))
+    return 0 if all(r["outcome"] in ("ok", "not run") for r in table) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
