@@ -18,8 +18,12 @@ h_inf, the spread (max - min) / mean, and the range of the error against the
 measurement where the shared data has one.
 
 Usage: contrib/perturbation_study.py [--set Section/Entry=value]... [--preset FILE.prm]...
-                                     [--label L] [--jobs N] [--build DIR] [--out DIR]
+                                     [--label L] [--compare LABEL] [--jobs N]
+                                     [--build DIR] [--out DIR]
                                      [--output FILE.md] [--collect-only] SCENE.prm...
+--compare LABEL adds, per scene, the means of l_inf and h_inf against those of
+the runs under <out>/LABEL/ (for example a preset against the reference
+preset), and the range of the differences between single runs.
 The base runs go first (all scenes in parallel); the perturbed values are read
 from the parameters.prm each base run writes. Runs whose summary.csv exists
 in <out>/<label>/<run>/<scene>/ are not repeated.
@@ -101,6 +105,34 @@ def spread_line(scene, runs):
     return "- %s: %s." % (name_of(scene), "; ".join(parts))
 
 
+def ensemble(out, label, scene):
+    """The summaries of every run of a scene under <out>/<label>/."""
+    root = os.path.join(out, label)
+    runs = sorted(os.listdir(root)) if os.path.isdir(root) else []
+    return [validate_columns.read_summary(os.path.join(root, run, name_of(scene)))
+            for run in runs
+            if os.path.exists(os.path.join(root, run, name_of(scene), "summary.csv"))]
+
+
+def comparison_line(scene, runs, other, other_label):
+    """The means of l_inf and h_inf over this scene's runs against those of
+    another label's runs, and the range of the differences of single runs."""
+    done = [summary for _, _, summary in runs if summary]
+    if not done or not other:
+        return "- %s: no runs to compare with %s." % (name_of(scene), other_label)
+    parts = []
+    for key in ("l_inf_m", "h_inf_m"):
+        mine = [s[key] for s in done]
+        theirs = [s[key] for s in other]
+        mean, other_mean = sum(mine) / len(mine), sum(theirs) / len(theirs)
+        differences = [a / b - 1 for a in mine for b in theirs]
+        parts.append("%s mean %.1f mm against %.1f mm (%s; single runs %+.1f%% to %+.1f%%)" % (
+            key[:5], 1e3 * mean, 1e3 * other_mean, percent(mean, other_mean),
+            100 * min(differences), 100 * max(differences)))
+    return "- %s, against %d runs of %s: %s." % (name_of(scene), len(other), other_label,
+                                                "; ".join(parts))
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scenes", nargs="+")
@@ -111,6 +143,8 @@ def main():
     parser.add_argument("--build", default=os.path.join(ROOT, "build"))
     parser.add_argument("--out", default=os.path.join(ROOT, "output", "perturbation_study"))
     parser.add_argument("--output", default=os.path.join(ROOT, "doc", "perturbation_study.md"))
+    parser.add_argument("--compare", metavar="LABEL",
+                        help="also compare the means with the runs of LABEL in --out")
     parser.add_argument("--collect-only", action="store_true",
                         help="tabulate the runs that exist, run nothing")
     args = parser.parse_args()
@@ -142,7 +176,7 @@ def main():
             return {}
         return validate_columns.read_summary(os.path.join(args.out, task[1], name_of(task[0])))
 
-    table, lines = [], []
+    table, lines, comparisons = [], [], []
     for scene, base_row in zip(scenes, base):
         runs = [("base", base_row["outcome"],
                  summary((scene, os.path.join(args.label, "base")), base_row))] + [
@@ -150,11 +184,17 @@ def main():
             for task, row in zip(perturbed, rows) if task[0] == scene]
         table += scene_rows(scene, runs)
         lines.append(spread_line(scene, runs))
+        if args.compare:
+            comparisons.append(comparison_line(scene, runs,
+                                               ensemble(args.out, args.compare, scene),
+                                               args.compare))
 
     command = " ".join(["contrib/perturbation_study.py"] +
                        ["--set '%s'" % o for o in args.overrides] +
                        ["--preset " + os.path.relpath(p, ROOT) for p in presets] +
-                       ["--label " + args.label, "--jobs %d" % args.jobs,
+                       ["--label " + args.label] +
+                       (["--compare " + args.compare] if args.compare else []) +
+                       ["--jobs %d" % args.jobs,
                         "--build " + args.build, "--out " + args.out] +
                        [os.path.relpath(s, ROOT) for s in scenes])
     document = ["# Round-off perturbations of the deposit", "",
@@ -164,6 +204,10 @@ def main():
                 "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     document += ["| " + " | ".join(str(r[c]) for c in COLUMNS) + " |" for r in table]
     document += ["", "Range over the runs (spread = (max - min) / mean):", ""] + lines
+    if comparisons:
+        document += ["", "Means over the runs against those of %s (and the differences "
+                     "of every pair of single runs):" % args.compare, ""] + comparisons
+    lines += comparisons
     validate_columns.write_document(document, args.output)
     csv_path = os.path.splitext(args.output)[0] + ".csv"
     with open(csv_path + ".tmp", "w") as f:
