@@ -37,6 +37,7 @@ import validate_columns  # noqa: E402
 from benchmark import machine  # noqa: E402
 
 ROOT = validate_columns.ROOT
+percent = validate_columns.percent
 GRAVITY = ("Gravity", "Material/Gravity")
 DT_MAX = ("Maximum time step", "Time stepping/Maximum time step")
 # (run name, entry, function of the base value)
@@ -58,10 +59,6 @@ def used_value(run_dir, entry):
     if value is None:
         sys.exit("perturbation_study: no '%s' in %s/parameters.prm" % (entry[0], run_dir))
     return value
-
-
-def percent(value, reference):
-    return "%+.1f%%" % (100 * (value / reference - 1))
 
 
 def scene_rows(scene, runs):
@@ -209,11 +206,7 @@ def main():
                      "of every pair of single runs):" % args.compare, ""] + comparisons
     lines += comparisons
     validate_columns.write_document(document, args.output)
-    csv_path = os.path.splitext(args.output)[0] + ".csv"
-    with open(csv_path + ".tmp", "w") as f:
-        f.write(",".join(COLUMNS) + "\n")
-        f.writelines(",".join(str(r[c]) for c in COLUMNS) + "\n" for r in table)
-    os.replace(csv_path + ".tmp", csv_path)
+    validate_columns.write_csv(table, os.path.splitext(args.output)[0] + ".csv", COLUMNS)
     print("\n".join(lines))
     return 0 if all(r["outcome"] in ("ok", "not run") for r in table) else 1
 

@@ -21,6 +21,7 @@ import validate_columns  # noqa: E402
 from benchmark import machine  # noqa: E402
 
 ROOT = validate_columns.ROOT
+percent = validate_columns.percent
 PRESETS = ["fast", "balanced", "reference"]
 DEFAULT_SCENES = [os.path.join(ROOT, "prm", "column_collapse", "%s_test%02d.prm" % (m, t))
                   for t in (1, 3) for m in ("kcl", "al2o3")]
@@ -29,10 +30,6 @@ DEFAULT_SETTINGS = ["Material/Rheology=strain-rate dependent"]
 
 def preset_file(name):
     return os.path.join(ROOT, "prm", "presets", name + ".prm")
-
-
-def percent(value, reference):
-    return "%+.1f%%" % (100 * (value / reference - 1))
 
 
 def plot(rows, scenes, path):

@@ -182,9 +182,14 @@ def all_ran(rows):
     return all(r["outcome"] in ("ok", "not run") for r in rows)
 
 
-def write_csv(rows, path):
+def percent(value, reference):
+    """The relative difference of value to reference, as "+1.2%"."""
+    return "%+.1f%%" % (100 * (value / reference - 1))
+
+
+def write_csv(rows, path, columns=COLUMNS):
     with open(path + ".tmp", "w", newline="") as f:
-        writer = csv.DictWriter(f, COLUMNS)
+        writer = csv.DictWriter(f, columns)
         writer.writeheader()
         writer.writerows(rows)
     os.replace(path + ".tmp", path)
