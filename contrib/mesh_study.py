@@ -59,18 +59,19 @@ def profile_difference(a, b, h_inf):
     return math.sqrt(sum(squares) / len(squares)) / h_inf
 
 
-def plot_profiles(runs, path):
+def plot_profiles(curves, path, title):
+    """The final deposit surfaces of curves = [(legend label, run directory)]
+    overlaid, into the PNG path."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     figure, axes = plt.subplots(figsize=(8, 3.2))
-    for spacing_mm, run_dir, _ in runs:
+    for label, run_dir in curves:
         profile = read_profile(run_dir)
-        axes.plot([1e3 * x for x, _ in profile], [1e3 * y for _, y in profile],
-                  label="h = %g mm" % spacing_mm)
+        axes.plot([1e3 * x for x, _ in profile], [1e3 * y for _, y in profile], label=label)
     axes.set_xlabel("x [mm]")
     axes.set_ylabel("deposit surface y [mm]")
-    axes.set_title("Mesh study, a_i = 10, t/tau_c = 4")
+    axes.set_title(title)
     axes.legend()
     axes.grid(alpha=0.3)
     figure.tight_layout()
@@ -141,7 +142,9 @@ def main():
               "![profiles](figures/mesh_study_profiles.png)"]
 
     if runs:
-        plot_profiles(runs, os.path.join(ROOT, "doc", "figures", "mesh_study_profiles.png"))
+        plot_profiles([("h = %g mm" % s, d) for s, d, _ in runs],
+                      os.path.join(ROOT, "doc", "figures", "mesh_study_profiles.png"),
+                      "Mesh study, a_i = 10, t/tau_c = 4")
     validate_columns.write_document(lines, os.path.join(ROOT, "doc", "mesh_study.md"))
     print("\n".join(lines))
     return 0 if validate_columns.all_ran(rows) else 1

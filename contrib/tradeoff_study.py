@@ -11,15 +11,18 @@ iterations, l_inf, h_inf, the profile difference to the reference run (the
 finest point of the grid: the smallest spacing, dt and tolerance), the
 volume change and the error against the measurement where the scene has
 one. Then doc/tradeoff_<scene>.md and a
-PNG of wall time against error with the Pareto front marked.
+PNG of wall time against error with the Pareto front marked; with a single
+knob varied (one at a time), also a PNG of its runs' final deposit surfaces.
 
 Usage: contrib/tradeoff_study.py SCENE.prm [--jobs N] [--build DIR] [--out DIR]
            [--spacings 3e-3,1.5e-3,0.75e-3] [--extra-spacings 0.75e-3] [--quick]
-           [--vary KNOB,...]
+           [--vary KNOB,...] [--reference-from-varied]
 --quick: a coarse demonstration grid (spacings 5 and 3 mm) that runs in minutes.
 --vary: vary only the named knobs (with the base point and the reference run);
 the table and figure then get the knob names as a suffix (and "_full" with
---grid full).
+--grid full). --reference-from-varied: the reference refines only the varied
+knobs (with --vary h, the finest spacing at the base point's dt_max and
+tolerance).
 """
 import argparse
 import csv
@@ -29,6 +32,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import mesh_study  # noqa: E402
 import validate_columns  # noqa: E402
 from benchmark import machine  # noqa: E402
 
@@ -71,11 +75,11 @@ def base_point(all_knobs):
     return {name: b for name, _, _, b in all_knobs}
 
 
-def grid(all_knobs, full, vary=None):
+def grid(all_knobs, full, vary=None, reference_from_varied=False):
     """The runs, and the reference: the base point with the smallest spacing,
-    time step and tolerance of the grid. vary: the knobs to vary (None: all);
-    full: every combination of their values, the other knobs at the base
-    point."""
+    time step and tolerance of the grid (reference_from_varied: of those
+    among the varied knobs only). vary: the knobs to vary (None: all); full:
+    every combination of their values, the other knobs at the base point."""
     base = base_point(all_knobs)
     points = []
     if full:
@@ -87,8 +91,10 @@ def grid(all_knobs, full, vary=None):
         for name, _, values, b in all_knobs:
             if vary is None or name in vary:
                 points += [dict(base, **{name: v}) for v in values if v != b]
+    refined = [name for name in ("h", "dt_max", "tolerance")
+               if not (reference_from_varied and vary) or name in vary]
     finest = dict(base, **{name: min(values, key=float) for name, _, values, _ in all_knobs
-                           if name in ("h", "dt_max", "tolerance")})
+                           if name in refined})
     if finest not in points:
         points.append(finest)
     return points, finest
@@ -127,6 +133,14 @@ def profile_difference(run, reference):
     return math.sqrt(sum((y - at(x)) ** 2 for x, y in a) / len(a))
 
 
+def is_number(text):
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
+
+
 def pareto(points):
     """Indices of the points no other point beats in both time and error."""
     front = []
@@ -150,6 +164,10 @@ def main():
     parser.add_argument("--extra-spacings", default="",
                         help="further spacings run at the base point only, not part of "
                              "the reference (e.g. a finer one too costly for the grid)")
+    parser.add_argument("--reference-from-varied", action="store_true",
+                        help="the reference run refines only the varied knobs among spacing, "
+                             "dt_max and tolerance (e.g. --vary h: the finest spacing at the "
+                             "base point's dt_max and tolerance)")
     args = parser.parse_args()
 
     spacings = ["5e-3", "3e-3"] if args.quick else args.spacings.split(",")
@@ -159,7 +177,8 @@ def main():
     if unknown:
         sys.exit("--vary: unknown knob(s) %s; known: %s" % (
             ", ".join(unknown), ", ".join(name for name, _, _, _ in all_knobs)))
-    points, finest = grid(all_knobs, args.grid == "full", vary or None)
+    points, finest = grid(all_knobs, args.grid == "full", vary or None,
+                          args.reference_from_varied)
     suffix = (("_quick" if args.quick else "") + "".join("_" + k for k in sorted(vary)) +
               ("_full" if args.grid == "full" else ""))
     points += [dict(base_point(all_knobs), h=h) for h in args.extra_spacings.split(",") if h]
@@ -173,12 +192,13 @@ def main():
     rows = validate_columns.run_many(tasks, args.jobs, args.build, out)
     reference = os.path.join(out, label(finest), scene_name)
 
-    table, failed = [], []
+    table, run_dirs, failed = [], [], []
     for point, row in zip(points, rows):
         if row["outcome"] != "ok":
             failed.append((point, row["outcome"]))
             continue
         run = os.path.join(out, row["label"], scene_name)
+        run_dirs.append(run)
         error = row["l_inf_error_pct"]
         table.append(dict(point, wall_time_s=row["wall_time_s"], steps=row["steps"],
                           nonlinear_iterations=row["nonlinear_iterations"],
@@ -211,21 +231,38 @@ def main():
     os.makedirs(os.path.dirname(png), exist_ok=True)
     figure.savefig(png, dpi=120)
 
+    # One knob varied: its runs' final surfaces overlaid, finest value last.
+    profiles_png = None
+    if len(vary) == 1 and args.grid != "full" and table:
+        knob = vary[0]
+        runs = sorted(zip(table, run_dirs),
+                      key=lambda run: -float(run[0][knob]) if is_number(run[0][knob]) else 0)
+        curves = [("%s = %s" % (knob, r[knob]), run_dir) for r, run_dir in runs]
+        profiles_png = os.path.join(ROOT, "doc", "figures",
+                                    "tradeoff_%s%s_profiles.png" % (scene_name, suffix))
+        mesh_study.plot_profiles(curves, profiles_png,
+                                 "%s, final deposit surfaces" % scene_name)
+
     md = os.path.join(ROOT, "doc", "tradeoff_%s%s.md" % (scene_name, suffix))
     lines = ["# Speed-accuracy trade: %s%s" % (scene_name, " (quick grid)" if args.quick else ""), "",
-             "Written by `contrib/tradeoff_study.py %s%s%s%s%s%s`. %s; the reference is the "
-             "finest run of the grid%s. Pareto "
-             "front (wall time against profile difference) marked with *. Figure: `%s`. "
+             "Written by `contrib/tradeoff_study.py %s%s%s%s%s%s%s`. %s; the reference is the "
+             "finest run of the grid%s%s. Pareto "
+             "front (wall time against profile difference) marked with *. Figure: `%s`.%s "
              "Machine: %s." % (
                  os.path.relpath(args.scene, ROOT), " --quick" if args.quick else "",
                  "" if args.quick else " --spacings " + args.spacings,
                  " --extra-spacings " + args.extra_spacings if args.extra_spacings else "",
                  " --vary " + args.vary if vary else "",
                  " --grid full" if args.grid == "full" else "",
+                 " --reference-from-varied" if args.reference_from_varied else "",
                  "Every combination of the varied knobs' values, the others at the base point"
                  if args.grid == "full" else "One knob varied at a time around the base point",
                  " (the extra spacings are not part of it)" if args.extra_spacings else "",
-                 os.path.relpath(png, ROOT), machine()), "",
+                 " in the varied knobs (the others at the base point)"
+                 if args.reference_from_varied else "",
+                 os.path.relpath(png, ROOT),
+                 " Final deposit surfaces: `%s`." % os.path.relpath(profiles_png, ROOT)
+                 if profiles_png else "", machine()), "",
              "| " + " | ".join(columns) + " | front |", "|" + "---|" * (len(columns) + 1)]
     for i, r in enumerate(table):
         lines.append("| " + " | ".join(str(r[c]) for c in columns) + " | %s |" %
