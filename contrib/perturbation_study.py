@@ -208,7 +208,7 @@ def main():
     validate_columns.write_document(document, args.output)
     validate_columns.write_csv(table, os.path.splitext(args.output)[0] + ".csv", COLUMNS)
     print("\n".join(lines))
-    return 0 if all(r["outcome"] in ("ok", "not run") for r in table) else 1
+    return 0 if validate_columns.all_ran(table) else 1
 
 
 if __name__ == "__main__":

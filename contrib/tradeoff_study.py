@@ -113,10 +113,7 @@ def label(point):
 
 def profile_difference(run, reference):
     """RMS difference of the deposit surfaces y(x) [m], on the coarser x grid."""
-    def read(d):
-        return [(float(r["x_m"]), float(r["y_m"]))
-                for r in validate_columns.read_csv(os.path.join(d, "profile.csv"))]
-    a, b = read(run), read(reference)
+    a, b = mesh_study.read_profile(run), mesh_study.read_profile(reference)
     if not a or not b:
         return float("nan")
     xs, ys = zip(*b)
