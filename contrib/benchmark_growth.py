@@ -8,12 +8,17 @@ granular flow formulation (b1 = 1; several nonlinear iterations per step)
 and with water (one linear solve per step), so that the growth of one solve
 and of one step can both be read. Writes doc/benchmark_growth.md.
 
+--solver "LABEL|Entry=value|..." (repeatable) runs each law once per such
+set of `Flow solver` entries, for example
+--solver "direct" --solver "block AMG|Linear solver=block AMG|Linear reduction=1e-2".
+
 Usage: contrib/benchmark_growth.py [--build DIR] [--steps 10] [--laws water,...]
-                                   [--output FILE]
+                                   [--solver LABEL|ENTRY=VALUE|...]... [--output FILE]
 """
 import argparse
 import math
 import os
+import shlex
 import sys
 import tempfile
 
@@ -26,32 +31,53 @@ LAWS = [("flow formulation", ""),
         ("water", "subsection Material\n  set Rheology = newtonian\nend\n")]
 
 
+def parse_solver(text):
+    """'LABEL|Entry=value|...' -> (LABEL, [(Entry, value), ...])."""
+    label, *entries = text.split("|")
+    pairs = [tuple(part.strip() for part in entry.split("=", 1)) for entry in entries]
+    if any(len(pair) != 2 for pair in pairs):
+        sys.exit("--solver %r: expected LABEL|Entry=value|..." % text)
+    return label, pairs
+
+
+def flow_solver_entries(pairs):
+    if not pairs:
+        return ""
+    return ("subsection Flow solver\n" +
+            "".join("  set %s = %s\n" % pair for pair in pairs) + "end\n")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--build", default=os.path.join(ROOT, "build"))
     parser.add_argument("--steps", type=int, default=10)
     parser.add_argument("--laws", default="water,flow formulation",
                         help="comma-separated subset of: water, flow formulation")
+    parser.add_argument("--solver", action="append", default=[],
+                        help="LABEL|Entry=value|...: Flow solver entries of one variant")
     parser.add_argument("--output", default=os.path.join(ROOT, "doc", "benchmark_growth.md"))
     args = parser.parse_args()
     laws = [l for l in LAWS if l[0] in args.laws.split(",")]
+    if args.solver:
+        laws = [("%s, %s" % (law, label), extra + flow_solver_entries(entries))
+                for law, extra in laws for label, entries in map(parse_solver, args.solver)]
     binary = os.path.join(args.build, "step-pfem")
 
     lines = ["# Growth of the cost with the particle count", "",
              "Mesh-study geometry (a_i = 10), the first %d steps from rest, one thread. "
              "Written by `%s`. Machine: %s; %s." % (
-                 args.steps, " ".join(["contrib/benchmark_growth.py"] + sys.argv[1:]),
+                 args.steps, shlex.join(["contrib/benchmark_growth.py"] + sys.argv[1:]),
                  benchmark.machine(), benchmark.build_flavour(args.build)),
              "", "| law | h | particles | mesh nodes | steps | step cuts | nonlinear iterations "
              "| ms per step | ms of linear solve per step | peak RSS [MB] |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     with tempfile.TemporaryDirectory() as workdir:
-        for law, extra in laws:
+        for index, (law, extra) in enumerate(laws):
             points = []
             for tag, h in SPACINGS:
                 scene = os.path.join(ROOT, "prm", "column_collapse", "mesh_study_%s.prm" % tag)
                 summary, timing, rss_kb = benchmark.run_scene(
-                    binary, scene, os.path.join(workdir, "%s_%s" % (law[:5], tag)),
+                    binary, scene, os.path.join(workdir, "%d_%s" % (index, tag)),
                     extra + "subsection Time stepping\n  set Maximum steps = %d\nend\n"
                     % args.steps)
                 steps = int(summary["steps"])

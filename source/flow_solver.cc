@@ -367,6 +367,9 @@ namespace PFEM
             is_velocity_dof[scratch.dof_indices[i]] = true;
       }
 
+    if (parameters.linear_solver == LinearSolverKind::block_amg)
+      block_amg.set_blocks(is_velocity_dof);
+
     make_constraints();
 
     const IndexSet all_dofs = complete_index_set(dof_handler.n_dofs());
@@ -1896,6 +1899,20 @@ namespace PFEM
           TrilinosWrappers::SolverDirect::AdditionalData(
             false, parameters.direct_solver_package));
         solver.solve(system_matrix, solution, system_rhs);
+      }
+    else if (parameters.linear_solver == LinearSolverKind::block_amg)
+      {
+        // From the last iterate too, in the scaled unknowns.
+        Epetra_MultiVector &x = solution.trilinos_vector();
+        x.ReciprocalMultiply(1., *dof_scaling.trilinos_vector()(0), x, 0.);
+        BlockAMGSolver::Settings settings;
+        settings.relative_tolerance  = parameters.linear_tolerance;
+        settings.reduction           = parameters.linear_reduction;
+        settings.max_iterations      = parameters.max_linear_iterations;
+        settings.velocity_components = dim;
+        const SystemArrays arrays    = system_arrays();
+        iterations = block_amg.solve(
+          arrays.row_start, arrays.column, arrays.value, arrays.rhs, x[0], settings);
       }
     else
       {

@@ -524,9 +524,19 @@ namespace PFEM
                         "combines.");
       prm.declare_entry("Linear solver",
                         "direct",
-                        Patterns::Selection("direct|iterative"),
-                        "direct: sparse LU (Trilinos Amesos); iterative: "
-                        "GMRES with an ILU preconditioner.");
+                        Patterns::Selection("direct|iterative|block AMG"),
+                        "direct: a sparse direct solver (Direct solver "
+                        "package); iterative: GMRES with an ILU "
+                        "preconditioner; block AMG: FGMRES from the last "
+                        "iterate, preconditioned by the block triangular "
+                        "[A G; 0 S] with one algebraic multigrid V-cycle "
+                        "(Trilinos ML) for the velocity block A and one for "
+                        "the approximate Schur complement S = P - D diag(A)^-1 "
+                        "G. Its work per iteration grows like the number of "
+                        "unknowns, but on the mesh-study column its solves took "
+                        "2.5-4.6 times as long as Supernodal_LDLT's from 1.5 to 0.375 "
+                        "mm, and its iterations grow with refinement "
+                        "(doc/benchmark_notes.md).");
       prm.declare_entry("Direct solver package",
                         "Supernodal_LDLT",
                         Patterns::Selection(
@@ -565,7 +575,22 @@ namespace PFEM
       prm.declare_entry("Linear tolerance",
                         "1e-10",
                         Patterns::Double(0.),
-                        "Relative residual of the iterative linear solver.");
+                        "Residual of the iterative linear solvers, relative "
+                        "to the norm of the (scaled) right-hand side.");
+      prm.declare_entry("Linear reduction",
+                        "0",
+                        Patterns::Double(0., 1.),
+                        "block AMG only: FGMRES also stops once the residual "
+                        "is this fraction of the residual of its initial "
+                        "guess, the last Picard iterate (0: off, Linear "
+                        "tolerance alone). That residual need not shrink as "
+                        "the Picard iteration converges (where the viscosity "
+                        "changes by orders of magnitude between iterates), "
+                        "and then the Picard iteration can stall at a "
+                        "relative change of about this size (the Bingham "
+                        "channel of tests/nonlinear_solvers.cc, at 1e-2 and "
+                        "1e-4). On the mesh-study column 1e-2 took at most 10% "
+                        "more Picard iterations than 0.");
       prm.declare_entry("Maximum linear iterations",
                         "1000",
                         Patterns::Integer(1),
@@ -741,12 +766,14 @@ namespace PFEM
     solver.anderson_acceleration    = prm.get("Nonlinear solver") == "Anderson";
     solver.anderson_depth           = prm.get_integer("Anderson depth");
     solver.newton_fraction          = prm.get_double("Newton fraction");
-    solver.linear_solver = (prm.get("Linear solver") == "iterative") ?
-                             LinearSolverKind::iterative :
-                             LinearSolverKind::direct;
+    const std::string linear_solver = prm.get("Linear solver");
+    solver.linear_solver = linear_solver == "iterative" ? LinearSolverKind::iterative :
+                           linear_solver == "block AMG" ? LinearSolverKind::block_amg :
+                                                          LinearSolverKind::direct;
     solver.direct_solver_package = prm.get("Direct solver package");
     solver.reuse_factorisation   = prm.get_bool("Reuse factorisation");
     solver.linear_tolerance      = prm.get_double("Linear tolerance");
+    solver.linear_reduction      = prm.get_double("Linear reduction");
     solver.direct_backward_error = prm.get_double("Direct backward error");
     solver.max_refinement_steps  = prm.get_integer("Maximum refinement steps");
     solver.max_linear_iterations = prm.get_integer("Maximum linear iterations");

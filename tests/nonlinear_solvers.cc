@@ -78,7 +78,8 @@ namespace
                 const bool         reassemble_viscous_only = true,
                 const double       velocity_scale          = 0.,
                 const double       newton_fraction         = 0.,
-                const double       min_strain_rate         = 1e-3)
+                const double       min_strain_rate         = 1e-3,
+                const LinearSolverKind linear_solver           = LinearSolverKind::direct)
   {
     Triangulation<dim> triangulation;
     GridGenerator::subdivided_hyper_rectangle_with_simplices(
@@ -94,6 +95,8 @@ namespace
     parameters.reassemble_viscous_only  = reassemble_viscous_only;
     parameters.nonlinear_velocity_scale = velocity_scale;
     parameters.newton_fraction          = newton_fraction;
+    parameters.linear_solver            = linear_solver;
+    parameters.linear_tolerance         = 1e-12;
 
     Regularisation regularisation;
     regularisation.min_strain_rate = min_strain_rate;
@@ -245,5 +248,17 @@ main(int argc, char **argv)
                               damped_newton.report.nonlinear_iterations <
                                 picard.report.nonlinear_iterations &&
                               distance(damped_newton, picard) < 1e-5)
+          << std::endl;
+
+  // The iterative block AMG solver, to a tight tolerance, gives the direct
+  // solver's Picard iterates.
+  const Result amg = solve_channel(true, "Supernodal_LDLT", false, true, 0., 0., 1e-3,
+                                   LinearSolverKind::block_amg);
+  deallog << "block AMG: " << amg.report.nonlinear_iterations << " iterations, "
+          << "within 2 of the direct solver's, agrees to 1e-6: "
+          << PFEMTests::check(amg.report.converged &&
+                              amg.report.nonlinear_iterations <=
+                                anderson.report.nonlinear_iterations + 2 &&
+                              relative_change(amg) < 1e-6)
           << std::endl;
 }

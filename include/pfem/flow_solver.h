@@ -19,6 +19,7 @@
 #include <deal.II/lac/trilinos_vector.h>
 #include <deal.II/lac/vector.h>
 
+#include <pfem/block_amg_solver.h>
 #include <pfem/parameters.h>
 #include <pfem/rheology.h>
 
@@ -211,6 +212,9 @@ namespace PFEM
     timer_scope(const std::string &section);
 
     TimerOutput *timer = nullptr;
+
+    /// Linear solver = block AMG.
+    BlockAMGSolver block_amg;
 
     /// Eigen's direct solvers (Direct solver package = Eigen_*).
     struct EigenSolvers;

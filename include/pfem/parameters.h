@@ -40,8 +40,9 @@ namespace PFEM
 
   enum class LinearSolverKind
   {
-    direct,   ///< Trilinos Amesos (KLU by default)
-    iterative ///< GMRES with an ILU preconditioner (Trilinos Ifpack)
+    direct,    ///< a sparse direct solver (Direct solver package)
+    iterative, ///< GMRES with an ILU preconditioner (Trilinos Ifpack)
+    block_amg  ///< FGMRES, block preconditioner with AMG (Trilinos ML)
   };
 
   enum class FailurePolicy
@@ -168,6 +169,7 @@ namespace PFEM
       std::string      direct_solver_package;
       bool             reuse_factorisation; ///< LDL^T packages: see parameters.cc
       double           linear_tolerance;
+      double           linear_reduction; ///< block AMG: of the warm start's residual
       double           direct_backward_error; ///< LDL^T packages: refined to this
       unsigned int     max_refinement_steps;
       unsigned int     max_linear_iterations;
