@@ -45,7 +45,8 @@ namespace PFEM
 
 
   void
-  BlockAMGSolver::set_blocks(const std::vector<bool> &is_velocity_dof)
+  BlockAMGSolver::set_blocks(const std::vector<bool> &is_velocity_dof,
+                             const unsigned int       velocity_components)
   {
     is_velocity = is_velocity_dof;
     velocity_dofs.clear();
@@ -61,9 +62,17 @@ namespace PFEM
     velocity_correction.reinit(velocity_dofs.size());
     pressure_residual.reinit(pressure_dofs.size());
     pressure_correction.reinit(pressure_dofs.size());
-    pressure_only.reinit(is_velocity.size());
-    pressure_sign.assign(pressure_dofs.size(), -1.);
     patterns_ready = false;
+
+    // The velocity block couples the components of a node: aggregate them
+    // together, with one constant mode per component.
+    velocity_amg_data                       = {};
+    velocity_amg_data.elliptic              = true;
+    velocity_amg_data.higher_order_elements = false;
+    velocity_amg_data.constant_modes.assign(velocity_components,
+                                            std::vector<bool>(velocity_dofs.size(), false));
+    for (unsigned int i = 0; i < velocity_dofs.size(); ++i)
+      velocity_amg_data.constant_modes[i % velocity_components][i] = true;
   }
 
 
@@ -134,6 +143,7 @@ namespace PFEM
     Block &s = negative_schur_complement;
     s.row_start.assign(1, 0);
     s.column.clear();
+    pressure_sign.resize(pressure_dofs.size());
     std::vector<bool> is_listed(pressure_dofs.size(), false);
     std::vector<int>  row_columns;
     const auto        list = [&](const int j) {
@@ -143,8 +153,10 @@ namespace PFEM
           row_columns.push_back(block_index[j]);
         }
     };
-    for (const int row : pressure_dofs)
+    for (unsigned int i = 0; i < pressure_dofs.size(); ++i)
       {
+        const int row    = pressure_dofs[i];
+        pressure_sign[i] = row_start[row + 1] - row_start[row] == 1 ? 1. : -1.;
         for (int k = row_start[row]; k < row_start[row + 1]; ++k)
           if (!is_velocity[column[k]])
             list(column[k]);
@@ -192,11 +204,10 @@ namespace PFEM
             position[s.column[e]] = e;
             s.value[e]            = 0.;
           }
-        // A constrained pressure (a row with only its diagonal) keeps
-        // its sign, so that -S stays positive definite.
+        // A constrained pressure keeps its sign, so that -S stays
+        // positive definite.
         const int  row         = pressure_dofs[i];
-        const bool constrained = row_start[row + 1] - row_start[row] == 1;
-        pressure_sign[i]       = constrained ? 1. : -1.;
+        const bool constrained = pressure_sign[i] > 0.;
         for (int k = row_start[row]; k < row_start[row + 1]; ++k)
           {
             const int j = column[k];
@@ -224,22 +235,12 @@ namespace PFEM
     system_row_start    = row_start;
     system_column       = column;
     system_value        = value;
-    velocity_components = settings.velocity_components;
     if (!patterns_ready)
       make_block_patterns(row_start, column);
     patterns_ready = true;
     compute_block_values(row_start, column, value);
 
-    // The velocity block couples the components of a node: aggregate them
-    // together, with one constant mode per component.
-    TrilinosWrappers::PreconditionAMG::AdditionalData velocity_data;
-    velocity_data.elliptic              = true;
-    velocity_data.higher_order_elements = false;
-    velocity_data.constant_modes.assign(velocity_components,
-                                        std::vector<bool>(velocity_dofs.size(), false));
-    for (unsigned int i = 0; i < velocity_dofs.size(); ++i)
-      velocity_data.constant_modes[i % velocity_components][i] = true;
-    velocity_amg.initialize(*velocity_block.matrix, velocity_data);
+    velocity_amg.initialize(*velocity_block.matrix, velocity_amg_data);
 
     TrilinosWrappers::PreconditionAMG::AdditionalData schur_data;
     schur_data.elliptic              = true;
@@ -274,15 +275,13 @@ namespace PFEM
     for (unsigned int i = 0; i < pressure_dofs.size(); ++i)
       pressure_correction[i] *= pressure_sign[i];
 
-    pressure_only = 0.;
-    for (unsigned int i = 0; i < pressure_dofs.size(); ++i)
-      pressure_only[pressure_dofs[i]] = pressure_correction[i];
     for (unsigned int i = 0; i < velocity_dofs.size(); ++i)
       {
         const int row = velocity_dofs[i];
         double    g_z = 0.;
         for (int k = system_row_start[row]; k < system_row_start[row + 1]; ++k)
-          g_z += system_value[k] * pressure_only[system_column[k]];
+          if (!is_velocity[system_column[k]])
+            g_z += system_value[k] * pressure_correction[block_index[system_column[k]]];
         velocity_residual[i] = r[row] - g_z;
       }
     velocity_amg.vmult(velocity_correction, velocity_residual);

@@ -368,7 +368,7 @@ namespace PFEM
       }
 
     if (parameters.linear_solver == LinearSolverKind::block_amg)
-      block_amg.set_blocks(is_velocity_dof);
+      block_amg.set_blocks(is_velocity_dof, dim);
 
     make_constraints();
 
@@ -1900,39 +1900,35 @@ namespace PFEM
             false, parameters.direct_solver_package));
         solver.solve(system_matrix, solution, system_rhs);
       }
-    else if (parameters.linear_solver == LinearSolverKind::block_amg)
-      {
-        // From the last iterate too, in the scaled unknowns.
-        Epetra_MultiVector &x = solution.trilinos_vector();
-        x.ReciprocalMultiply(1., *dof_scaling.trilinos_vector()(0), x, 0.);
-        BlockAMGSolver::Settings settings;
-        settings.relative_tolerance  = parameters.linear_tolerance;
-        settings.reduction           = parameters.linear_reduction;
-        settings.max_iterations      = parameters.max_linear_iterations;
-        settings.velocity_components = dim;
-        const SystemArrays arrays    = system_arrays();
-        iterations = block_amg.solve(
-          arrays.row_start, arrays.column, arrays.value, arrays.rhs, x[0], settings);
-      }
     else
       {
         // Start from the last iterate, in the scaled unknowns y = D^-1 x.
         Epetra_MultiVector &x = solution.trilinos_vector();
         x.ReciprocalMultiply(1., *dof_scaling.trilinos_vector()(0), x, 0.);
-
-        SolverControl control(parameters.max_linear_iterations,
-                              parameters.linear_tolerance *
-                                system_rhs.l2_norm(),
-                              /*log_history=*/false,
-                              /*log_result=*/false);
-        TrilinosWrappers::PreconditionILU preconditioner;
-        preconditioner.initialize(
-          system_matrix,
-          TrilinosWrappers::PreconditionILU::AdditionalData(
-            parameters.ilu_fill));
-        TrilinosWrappers::SolverGMRES solver(control);
-        solver.solve(system_matrix, solution, system_rhs, preconditioner);
-        iterations = control.last_step();
+        if (parameters.linear_solver == LinearSolverKind::block_amg)
+          {
+            BlockAMGSolver::Settings settings;
+            settings.relative_tolerance = parameters.linear_tolerance;
+            settings.reduction          = parameters.linear_reduction;
+            settings.max_iterations     = parameters.max_linear_iterations;
+            const SystemArrays arrays   = system_arrays();
+            iterations = block_amg.solve(
+              arrays.row_start, arrays.column, arrays.value, arrays.rhs, x[0], settings);
+          }
+        else
+          {
+            SolverControl control(parameters.max_linear_iterations,
+                                  parameters.linear_tolerance * system_rhs.l2_norm(),
+                                  /*log_history=*/false,
+                                  /*log_result=*/false);
+            TrilinosWrappers::PreconditionILU preconditioner;
+            preconditioner.initialize(
+              system_matrix,
+              TrilinosWrappers::PreconditionILU::AdditionalData(parameters.ilu_fill));
+            TrilinosWrappers::SolverGMRES solver(control);
+            solver.solve(system_matrix, solution, system_rhs, preconditioner);
+            iterations = control.last_step();
+          }
       }
     solution.scale(dof_scaling);
     constraints.distribute(solution);

@@ -41,16 +41,16 @@ namespace PFEM
       /// ...or this times the residual of the initial guess.
       double reduction = 0.;
       unsigned int max_iterations = 1000;
-      /// Velocity unknowns per node, numbered consecutively (dim).
-      unsigned int velocity_components = 2;
     };
 
     BlockAMGSolver();
     ~BlockAMGSolver();
 
-    /// The split into velocity and pressure unknowns (once per mesh).
+    /// The split into velocity and pressure unknowns (once per mesh); a
+    /// node's velocity_components unknowns are numbered consecutively.
     void
-    set_blocks(const std::vector<bool> &is_velocity_dof);
+    set_blocks(const std::vector<bool> &is_velocity_dof,
+               const unsigned int       velocity_components);
 
     /**
      * Solve the n x n system given by row_start, column, value and rhs;
@@ -100,7 +100,8 @@ namespace PFEM
     std::vector<int> pressure_dofs;  ///< system index of each pressure unknown
     std::vector<int> block_index;    ///< index of each system unknown in its block
     std::vector<bool> is_velocity;
-    unsigned int     velocity_components = 2;
+    /// ML settings of the velocity block: one constant mode per component.
+    TrilinosWrappers::PreconditionAMG::AdditionalData velocity_amg_data;
 
     /// The system, for the product with G in vmult().
     const int    *system_row_start = nullptr;
@@ -113,7 +114,8 @@ namespace PFEM
     /// Position in velocity_block.value of each system entry of a velocity
     /// row and column (-1: none).
     std::vector<int> velocity_block_position;
-    /// z_p = sign * (AMG of -S) r_p: -1, or +1 for a constrained pressure.
+    /// z_p = sign * (AMG of -S) r_p: -1, or +1 for a constrained pressure
+    /// (a row with only its diagonal; found with the patterns).
     std::vector<double> pressure_sign;
     TrilinosWrappers::PreconditionAMG velocity_amg;
     TrilinosWrappers::PreconditionAMG schur_amg;
@@ -121,7 +123,6 @@ namespace PFEM
     /// Scratch of vmult().
     mutable Vector<double> velocity_residual, velocity_correction;
     mutable Vector<double> pressure_residual, pressure_correction;
-    mutable Vector<double> pressure_only;
   };
 } // namespace PFEM
 
