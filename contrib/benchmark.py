@@ -82,6 +82,7 @@ def run_case(binary, n_across, end_time, workdir, variant=""):
 
 
 REPEAT = 3  # runs per case; the fastest is reported (set by --repeat)
+THREADS = 1  # DEAL_II_NUM_THREADS of the runs (benchmark_growth.py --threads)
 
 
 def run_scene(binary, scene, outdir, extra="", repeat=None):
@@ -94,7 +95,7 @@ def run_scene(binary, scene, outdir, extra="", repeat=None):
                 f"subsection Output\n  set Directory = {outdir}\n"
                 f"  set VTU interval = 10\n  set Print interval = 0\n"
                 f"  set Timing = true\n  set Overwrite = true\nend\n" + extra)
-    env = dict(os.environ, DEAL_II_NUM_THREADS="1", OMP_NUM_THREADS="1")
+    env = dict(os.environ, DEAL_II_NUM_THREADS=str(THREADS), OMP_NUM_THREADS="1")
     cmd = ["/usr/bin/time", "-v", binary, prm]
     fastest, peak_rss_kb = None, 0
     for _ in range(repeat or REPEAT):

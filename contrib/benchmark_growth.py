@@ -3,7 +3,7 @@
 
 The geometry of the publication's mesh study (a_i = 10, l_i = 24 mm) at
 h = 1.5, 0.75 and 0.375 mm (about 3 500, 12 000 and 45 000 particles), for
---steps steps from rest, one thread, with Output/Timing. Run twice: with the
+--steps steps from rest, one thread (--threads N: N), with Output/Timing. Run twice: with the
 granular flow formulation (b1 = 1; several nonlinear iterations per step)
 and with water (one linear solve per step), so that the growth of one solve
 and of one step can both be read. Writes doc/benchmark_growth.md.
@@ -13,7 +13,8 @@ set of `Flow solver` entries, for example
 --solver "direct" --solver "block AMG|Linear solver=block AMG|Linear reduction=1e-2".
 
 Usage: contrib/benchmark_growth.py [--build DIR] [--steps 10] [--laws water,...]
-                                   [--solver LABEL|ENTRY=VALUE|...]... [--output FILE]
+                                   [--solver LABEL|ENTRY=VALUE|...]... [--threads N]
+                                   [--output FILE]
 """
 import argparse
 import math
@@ -55,8 +56,13 @@ def main():
                         help="comma-separated subset of: water, flow formulation")
     parser.add_argument("--solver", action="append", default=[],
                         help="LABEL|Entry=value|...: Flow solver entries of one variant")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="DEAL_II_NUM_THREADS of the runs (the supernodal LDLT uses them)")
     parser.add_argument("--output", default=os.path.join(ROOT, "doc", "benchmark_growth.md"))
     args = parser.parse_args()
+    if args.threads < 1:
+        sys.exit("--threads %d: must be at least 1" % args.threads)
+    benchmark.THREADS = args.threads
     laws = [l for l in LAWS if l[0] in args.laws.split(",")]
     if args.solver:
         laws = [("%s, %s" % (law, label), extra + flow_solver_entries(entries))
@@ -64,9 +70,11 @@ def main():
     binary = os.path.join(args.build, "step-pfem")
 
     lines = ["# Growth of the cost with the particle count", "",
-             "Mesh-study geometry (a_i = 10), the first %d steps from rest, one thread. "
+             "Mesh-study geometry (a_i = 10), the first %d steps from rest, %s. "
              "Written by `%s`. Machine: %s; %s." % (
-                 args.steps, shlex.join(["contrib/benchmark_growth.py"] + sys.argv[1:]),
+                 args.steps,
+                 "one thread" if args.threads == 1 else "%d threads" % args.threads,
+                 shlex.join(["contrib/benchmark_growth.py"] + sys.argv[1:]),
                  benchmark.machine(), benchmark.build_flavour(args.build)),
              "", "| law | h | particles | mesh nodes | steps | step cuts | nonlinear iterations "
              "| ms per step | ms of linear solve per step | peak RSS [MB] |",

@@ -1,4 +1,5 @@
 #include <deal.II/base/index_set.h>
+#include <deal.II/base/multithread_info.h>
 #include <deal.II/base/symmetric_tensor.h>
 
 #include <deal.II/dofs/dof_renumbering.h>
@@ -25,6 +26,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <deque>
 #include <numeric>
 #include <sstream>
@@ -109,6 +111,31 @@ namespace PFEM
         }
       return exception.what();
     }
+
+
+
+    /**
+     * Threads of the supernodal factorisation: DEAL_II_NUM_THREADS where
+     * that is a positive number, else all cores. The factor is the same to
+     * the bit for any number. The rest of the program runs on one thread
+     * (MPI_InitFinalize in main()): with deal.II's own threads on, the
+     * column tests' results changed in their 10th digit.
+     */
+    unsigned int
+    factorisation_threads()
+    {
+      if (const char *text = std::getenv("DEAL_II_NUM_THREADS"))
+        {
+          char      *end     = nullptr;
+          const long threads = std::strtol(text, &end, 10);
+          if (end != text && *end == '\0' && threads > 0)
+            return std::min<long>(threads, MultithreadInfo::n_cores());
+        }
+      return MultithreadInfo::n_cores();
+    }
+
+
+
     /**
      * Anderson acceleration of the fixed-point map x -> G(x), where G(x) is
      * the solution of the system linearised at x (one Picard step). From
@@ -1804,7 +1831,10 @@ namespace PFEM
         if (supernodal)
           {
             if (!e.pattern_analyzed)
-              e.supernodal.analyze(n, row_start, column);
+              {
+                e.supernodal.threads = factorisation_threads();
+                e.supernodal.analyze(n, row_start, column);
+              }
             try
               {
                 e.supernodal.factorize(value);

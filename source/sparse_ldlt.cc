@@ -5,9 +5,13 @@
 #include <Eigen/SparseCore>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <exception>
+#include <functional>
 #include <numeric>
 #include <stdexcept>
+#include <thread>
 
 namespace PFEM
 {
@@ -217,7 +221,6 @@ namespace PFEM
     // its children's rows that lie below its last group.
     std::vector<int>              below_start(1, 0), below;
     std::vector<std::vector<int>> child_lists(n_supernodes);
-    n_children.assign(n_supernodes, 0);
     std::fill(mark.begin(), mark.end(), -1);
     for (int s = 0; s < n_supernodes; ++s)
       {
@@ -239,10 +242,7 @@ namespace PFEM
         std::sort(below.begin() + begin, below.end());
         below_start.push_back(below.size());
         if (below.size() > begin)
-          {
-            child_lists[supernode_of[below[begin]]].push_back(s);
-            ++n_children[supernode_of[below[begin]]];
-          }
+          child_lists[supernode_of[below[begin]]].push_back(s);
       }
 
     // The same in unknowns: columns, rows and storage of each supernode.
@@ -304,8 +304,137 @@ namespace PFEM
       }
 
     factor.resize(factor_start.back());
-    front.resize(largest_front * largest_front);
-    block.resize(largest_front * largest_front);
+
+    children_start.assign(1, 0);
+    children.clear();
+    for (int s = 0; s < n_supernodes; ++s)
+      {
+        children.insert(children.end(), child_lists[s].begin(), child_lists[s].end());
+        children_start.push_back(children.size());
+      }
+    // Work of a front: its pivot panel, its update matrix and the sums
+    // into it, in multiply-adds.
+    std::vector<double> work(n_supernodes);
+    for (int s = 0; s < n_supernodes; ++s)
+      {
+        const double ns = first_column[s + 1] - first_column[s];
+        const double m  = row_start[s + 1] - row_start[s];
+        work[s]         = ns * (ns * m + (m - ns) * (m - ns)) / 2. + m * m / 2.;
+      }
+    schedule_threads(work);
+
+    workspaces.resize(subtree_roots.empty() ? 1 : threads);
+    for (Workspace &workspace : workspaces)
+      {
+        workspace.front.resize(largest_front * largest_front);
+        workspace.block.resize(largest_front * largest_front);
+      }
+  }
+
+
+
+  // The subtrees that the threads share out, by a greedy search: start from
+  // the roots, and replace the subtree with the most work by its children
+  // (its root moves above the subtrees). Keep the set with the least
+  // estimated time: the work above the subtrees plus that of the busiest
+  // thread, if each thread takes the next subtree, most work first.
+  void
+  SparseLDLT::schedule_threads(const std::vector<double> &work)
+  {
+    const int n_supernodes = work.size();
+    subtree_roots.clear();
+    top_supernodes.clear();
+    role.assign(n_supernodes, Role::in_subtree);
+    kept_start.assign(n_supernodes, 0);
+    thread_speedup = 1.;
+    if (threads < 2)
+      return;
+
+    // Supernodes are in postorder: a subtree is a range ending at its root.
+    std::vector<double> subtree_work(work);
+    std::vector<int>    parent(n_supernodes, -1);
+    subtree_first.resize(n_supernodes);
+    for (int s = 0; s < n_supernodes; ++s)
+      {
+        subtree_first[s] = s;
+        for (int k = children_start[s]; k < children_start[s + 1]; ++k)
+          {
+            const int c = children[k];
+            parent[c]   = s;
+            subtree_work[s] += subtree_work[c];
+            subtree_first[s] = std::min(subtree_first[s], subtree_first[c]);
+          }
+      }
+    const double total = std::accumulate(work.begin(), work.end(), 0.);
+
+    std::vector<int> candidates, above;
+    for (int s = 0; s < n_supernodes; ++s)
+      if (parent[s] == -1)
+        candidates.push_back(s);
+    double     above_work = 0., best_time = total;
+    const auto threads_time = [&]() {
+      std::vector<double> by_work;
+      for (const int r : candidates)
+        by_work.push_back(subtree_work[r]);
+      std::sort(by_work.begin(), by_work.end(), std::greater<>());
+      std::vector<double> load(threads, 0.);
+      for (const double w : by_work)
+        *std::min_element(load.begin(), load.end()) += w;
+      return *std::max_element(load.begin(), load.end());
+    };
+    for (;;)
+      {
+        const double time = threads_time() + above_work;
+        if (time < best_time)
+          {
+            best_time      = time;
+            subtree_roots  = candidates;
+            top_supernodes = above;
+          }
+        const auto largest =
+          std::max_element(candidates.begin(), candidates.end(), [&](const int a, const int b) {
+            return subtree_work[a] < subtree_work[b];
+          });
+        if (largest == candidates.end() || above_work + work[*largest] > best_time ||
+            children_start[*largest] == children_start[*largest + 1])
+          break;
+        const int r = *largest;
+        candidates.erase(largest);
+        candidates.insert(candidates.end(),
+                          children.begin() + children_start[r],
+                          children.begin() + children_start[r + 1]);
+        above.push_back(r);
+        above_work += work[r];
+      }
+
+    thread_speedup = total / best_time;
+    if (subtree_roots.empty() || thread_speedup < 1.05)
+      {
+        subtree_roots.clear();
+        top_supernodes.clear();
+        thread_speedup = 1.;
+        return;
+      }
+    std::sort(subtree_roots.begin(), subtree_roots.end(), [&](const int a, const int b) {
+      return subtree_work[a] > subtree_work[b];
+    });
+    std::sort(top_supernodes.begin(), top_supernodes.end());
+    for (const int r : subtree_roots)
+      role[r] = Role::subtree_root;
+    for (const int s : top_supernodes)
+      role[s] = Role::above_subtrees;
+    // One array for all kept updates, which keeps its memory from one
+    // pattern to the next.
+    std::size_t size = 0;
+    for (int s = 0; s < n_supernodes; ++s)
+      if (role[s] != Role::in_subtree)
+        {
+          const std::size_t nu =
+            row_start[s + 1] - row_start[s] - (first_column[s + 1] - first_column[s]);
+          kept_start[s] = size;
+          size += nu * nu;
+        }
+    kept_values.resize(size);
   }
 
 
@@ -314,88 +443,135 @@ namespace PFEM
   SparseLDLT::factorize(const double *value)
   {
     const int n_supernodes = first_column.size() - 1;
-    // Update matrices of the supernodes whose parent is not yet
-    // factorised; the children of the next supernode are on top.
-    pending_children.clear();
-    std::size_t value_top = 0;
-
-    for (int s = 0; s < n_supernodes; ++s)
+    for (Workspace &workspace : workspaces)
+      workspace.value_top = 0;
+    if (subtree_roots.empty())
       {
-        const int first = first_column[s];
-        const int ns    = first_column[s + 1] - first;
-        const int m     = row_start[s + 1] - row_start[s];
-        const int nu    = m - ns;
+        for (int s = 0; s < n_supernodes; ++s)
+          factorize_supernode(s, value, workspaces[0]);
+        return;
+      }
 
-        // The front: this supernode's columns of A plus its children's updates.
-        MatrixMap F(front.data(), m, m, Eigen::OuterStride<>(m));
-        for (int c = 0; c < ns; ++c)
-          F.col(c).tail(m - c).setZero();
-        F.bottomRightCorner(nu, nu).triangularView<Eigen::Lower>().setZero();
-        for (int e = lower_start[first]; e < lower_start[first + ns]; ++e)
-          front[front_index[e]] += value[lower_source[e]];
-        for (int child = 0; child < n_children[s]; ++child)
+    // Each thread takes the next subtree, those with the most work first.
+    std::vector<std::exception_ptr> failure(workspaces.size());
+    std::atomic<std::size_t>        next_subtree{0};
+    const auto factorize_subtrees = [&](const unsigned int t) {
+      try
+        {
+          for (std::size_t k; (k = next_subtree++) < subtree_roots.size();)
+            for (int s = subtree_first[subtree_roots[k]]; s <= subtree_roots[k]; ++s)
+              factorize_supernode(s, value, workspaces[t]);
+        }
+      catch (...)
+        {
+          failure[t] = std::current_exception();
+        }
+    };
+    std::vector<std::thread> helpers;
+    for (unsigned int t = 1; t < workspaces.size(); ++t)
+      helpers.emplace_back(factorize_subtrees, t);
+    factorize_subtrees(0);
+    for (std::thread &helper : helpers)
+      helper.join();
+    for (const std::exception_ptr &error : failure)
+      if (error)
+        std::rethrow_exception(error);
+    for (const int s : top_supernodes)
+      factorize_supernode(s, value, workspaces[0]);
+  }
+
+
+
+  void
+  SparseLDLT::factorize_supernode(const int s, const double *value, Workspace &workspace)
+  {
+    std::vector<double> &front         = workspace.front;
+    std::vector<double> &update_values = workspace.update_values;
+    std::size_t         &value_top     = workspace.value_top;
+
+    const int first = first_column[s];
+    const int ns    = first_column[s + 1] - first;
+    const int m     = row_start[s + 1] - row_start[s];
+    const int nu    = m - ns;
+
+    // The front: this supernode's columns of A plus its children's updates,
+    // the last child's first (as they come off the stack).
+    MatrixMap F(front.data(), m, m, Eigen::OuterStride<>(m));
+    for (int c = 0; c < ns; ++c)
+      F.col(c).tail(m - c).setZero();
+    F.bottomRightCorner(nu, nu).triangularView<Eigen::Lower>().setZero();
+    for (int e = lower_start[first]; e < lower_start[first + ns]; ++e)
+      front[front_index[e]] += value[lower_source[e]];
+    for (int k = children_start[s + 1] - 1; k >= children_start[s]; --k)
+      {
+        const int     c    = children[k];
+        const int     size = row_start[c + 1] - row_start[c] - (first_column[c + 1] - first_column[c]);
+        const double *U;
+        if (role[c] != Role::in_subtree)
+          U = kept_values.data() + kept_start[c];
+        else
           {
-            const int c = pending_children.back();
-            pending_children.pop_back();
-            const int size = row_start[c + 1] - row_start[c] - (first_column[c + 1] - first_column[c]);
             value_top -= std::size_t(size) * size;
-            const int    *position = position_in_parent.data() + row_start[c + 1] - size;
-            const double *U        = update_values.data() + value_top;
-            for (int a = 0; a < size; ++a)
-              {
-                double *column = front.data() + std::size_t(position[a]) * m;
-                for (int b = a; b < size; ++b)
-                  column[position[b]] += U[a * size + b];
-              }
+            U = update_values.data() + value_top;
           }
-
-        // Dense LDL^T of the m x ns panel, right-looking, column by column:
-        // L11, D and L21 in place, and W = L21 D (column k of the panel
-        // before its division by d_k) for the update F22 - L21 W^T. On most
-        // fronts that update goes column by column too (matrix-vector
-        // products), which takes fewer instructions than Eigen's triangular
-        // solve and triangular matrix product; on fronts with at least
-        // blocked_update_rows rows below the pivots it is one blocked
-        // product.
-        MatrixMap W(block.data(), nu, ns, Eigen::OuterStride<>(std::max(nu, 1)));
-        for (int k = 0; k < ns; ++k)
+        const int *position = position_in_parent.data() + row_start[c + 1] - size;
+        for (int a = 0; a < size; ++a)
           {
-            const double d = F(k, k);
-            if (!(std::isfinite(d) && d != 0.))
-              throw std::runtime_error("zero or non-finite pivot in the LDL^T factorisation");
-            for (int j = k + 1; j < ns; ++j)
-              {
-                const double l = F(j, k) / d;
-                F.col(j).segment(j, m - j) -= l * F.col(k).segment(j, m - j);
-              }
-            if (nu > 0)
-              W.col(k) = F.col(k).tail(nu);
-            F.col(k).segment(k + 1, m - k - 1) /= d;
+            double *column = front.data() + std::size_t(position[a]) * m;
+            for (int b = a; b < size; ++b)
+              column[position[b]] += U[a * size + b];
+          }
+      }
+
+    // Dense LDL^T of the m x ns panel, right-looking, column by column:
+    // L11, D and L21 in place, and W = L21 D (column k of the panel
+    // before its division by d_k) for the update F22 - L21 W^T. On most
+    // fronts that update goes column by column too (matrix-vector
+    // products), which takes fewer instructions than Eigen's triangular
+    // solve and triangular matrix product; on fronts with at least
+    // blocked_update_rows rows below the pivots it is one blocked
+    // product.
+    MatrixMap W(workspace.block.data(), nu, ns, Eigen::OuterStride<>(std::max(nu, 1)));
+    for (int k = 0; k < ns; ++k)
+      {
+        const double d = F(k, k);
+        if (!(std::isfinite(d) && d != 0.))
+          throw std::runtime_error("zero or non-finite pivot in the LDL^T factorisation");
+        for (int j = k + 1; j < ns; ++j)
+          {
+            const double l = F(j, k) / d;
+            F.col(j).segment(j, m - j) -= l * F.col(k).segment(j, m - j);
           }
         if (nu > 0)
-          {
-            const auto L21 = F.bottomLeftCorner(nu, ns);
-            auto F22 = F.bottomRightCorner(nu, nu);
-            if (nu >= blocked_update_rows)
-              F22.triangularView<Eigen::Lower>() -= L21 * W.transpose();
-            else
-              for (int c = 0; c < nu; ++c)
-                F22.col(c).tail(nu - c).noalias() -=
-                  L21.bottomRows(nu - c) * W.row(c).transpose();
+          W.col(k) = F.col(k).tail(nu);
+        F.col(k).segment(k + 1, m - k - 1) /= d;
+      }
+    if (nu > 0)
+      {
+        const auto L21 = F.bottomLeftCorner(nu, ns);
+        auto       F22 = F.bottomRightCorner(nu, nu);
+        if (nu >= blocked_update_rows)
+          F22.triangularView<Eigen::Lower>() -= L21 * W.transpose();
+        else
+          for (int c = 0; c < nu; ++c)
+            F22.col(c).tail(nu - c).noalias() -= L21.bottomRows(nu - c) * W.row(c).transpose();
 
-            // Push the update matrix (lower triangle, by columns).
+        // Keep the update matrix (lower triangle, by columns).
+        double *U;
+        if (role[s] != Role::in_subtree)
+          U = kept_values.data() + kept_start[s];
+        else
+          {
             if (update_values.size() < value_top + std::size_t(nu) * nu)
               update_values.resize(2 * (value_top + std::size_t(nu) * nu));
-            double *U = update_values.data() + value_top;
-            for (int a = 0; a < nu; ++a)
-              std::copy(&F(ns + a, ns + a), &F(ns + a, ns + a) + (nu - a), U + a * nu + a);
-            pending_children.push_back(s);
+            U = update_values.data() + value_top;
             value_top += std::size_t(nu) * nu;
           }
-
-        MatrixMap(factor.data() + factor_start[s], m, ns, Eigen::OuterStride<>(m)) =
-          F.leftCols(ns);
+        for (int a = 0; a < nu; ++a)
+          std::copy(&F(ns + a, ns + a), &F(ns + a, ns + a) + (nu - a), U + a * nu + a);
       }
+
+    MatrixMap(factor.data() + factor_start[s], m, ns, Eigen::OuterStride<>(m)) = F.leftCols(ns);
   }
 
 

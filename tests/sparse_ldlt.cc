@@ -5,7 +5,8 @@
 // round-off. Variants: Dirichlet nodes (velocity rows reduced to the
 // diagonal, so the unknowns of a node no longer share one pattern), two
 // disconnected bodies, a new factorisation on the same pattern, fundamental
-// supernodes only, and a zero pivot, which must be reported. Iterative
+// supernodes only, two threads (whose solution must be bit for bit that of
+// one), and a zero pivot, which must be reported. Iterative
 // refinement (refine_solution) must repair a factor made inaccurate by a
 // small pivot, and report the backward error when it may not refine.
 
@@ -184,6 +185,61 @@ namespace
   }
 
 
+  /// Two threads, each taking subtrees of the elimination tree: the
+  /// schedule must split the tree, and the solution must be bit for bit
+  /// that of one thread.
+  void
+  check_threads(const std::string &name, const Entries &K)
+  {
+    const CompressedRows A = compress(K);
+    std::vector<double>  x_exact(A.n);
+    for (int i = 0; i < A.n; ++i)
+      x_exact[i] = std::cos(0.21 * i);
+    const std::vector<double>        b = multiply(A, x_exact);
+    std::vector<std::vector<double>> x(2, std::vector<double>(A.n));
+    double                           speedup = 0.;
+    for (const unsigned int threads : {1u, 2u})
+      {
+        SparseLDLT solver;
+        solver.threads = threads;
+        solver.analyze(A.n, A.row_start.data(), A.column.data());
+        speedup = solver.estimated_thread_speedup();
+        solver.factorize(A.value.data());
+        solver.solve(b.data(), x[threads - 1].data());
+      }
+    dealii::deallog << name << ", 2 threads: tree split (estimated speed-up above 1.2): "
+                    << PFEMTests::check(speedup > 1.2)
+                    << ", solution bit for bit that of 1 thread: "
+                    << PFEMTests::check(x[0] == x[1]) << std::endl;
+  }
+
+  /// Whether factorize() reports a zero pivot: the matrix is n_blocks
+  /// copies of [0 1; 1 0], which has no LDL^T factorisation.
+  bool
+  zero_pivot_reported(const int n_blocks, const unsigned int threads)
+  {
+    Entries K;
+    for (int k = 0; k < n_blocks; ++k)
+      {
+        K[{2 * k, 2 * k + 1}] = K[{2 * k + 1, 2 * k}] = 1.;
+        K[{2 * k, 2 * k}] = K[{2 * k + 1, 2 * k + 1}] = 0.;
+      }
+    const CompressedRows A = compress(K);
+    SparseLDLT           solver;
+    solver.threads = threads;
+    solver.analyze(A.n, A.row_start.data(), A.column.data());
+    try
+      {
+        solver.factorize(A.value.data());
+      }
+    catch (const std::runtime_error &)
+      {
+        return true;
+      }
+    return false;
+  }
+
+
   /// Backward error of the plain solve and of the refined one for
   /// [eps 1; 1 1] x = b: without pivoting the first pivot eps makes the
   /// factor inaccurate by about 1e-16 / eps.
@@ -241,23 +297,13 @@ main()
   blocked.blocked_update_rows = 1;
   check_case("blocked updates", saddle_point_matrix(20, 20, 0, true), blocked);
 
-  // A zero pivot (the 2 x 2 matrix [0 1; 1 0] has no LDL^T factorisation).
-  Entries K;
-  K[{0, 1}] = K[{1, 0}] = 1.;
-  K[{0, 0}] = K[{1, 1}] = 0.;
-  const CompressedRows A = compress(K);
-  SparseLDLT           solver;
-  solver.analyze(A.n, A.row_start.data(), A.column.data());
-  bool reported = false;
-  try
-    {
-      solver.factorize(A.value.data());
-    }
-  catch (const std::runtime_error &)
-    {
-      reported = true;
-    }
-  dealii::deallog << "zero pivot reported: " << PFEMTests::check(reported) << std::endl;
+  check_threads("grid 40x40 with Dirichlet nodes", saddle_point_matrix(40, 40, 0, true));
+  check_threads("two bodies", saddle_point_matrix(16, 10, 7, true));
+
+  dealii::deallog << "zero pivot reported: " << PFEMTests::check(zero_pivot_reported(1, 1))
+                  << std::endl;
+  dealii::deallog << "zero pivots in 50 blocks, 2 threads: reported: "
+                  << PFEMTests::check(zero_pivot_reported(50, 2)) << std::endl;
 
   check_refinement();
 }

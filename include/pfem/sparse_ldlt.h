@@ -21,6 +21,12 @@ namespace PFEM
    * numerical phase treats as dense blocks); it depends only on the
    * pattern. factorize() may then be called for any values on that
    * pattern, solve() for any right-hand side.
+   *
+   * With threads > 1 (set before analyze()), the threads of factorize()
+   * share out disjoint subtrees of the elimination tree, and the
+   * supernodes above them follow on one thread. Every front is summed and
+   * factorised in the same order as with one thread, so the factor is bit
+   * for bit the same for any number of threads.
    */
   class SparseLDLT
   {
@@ -45,6 +51,18 @@ namespace PFEM
     /// Number of entries of L (unit diagonal included), for reports.
     std::size_t
     factor_entries() const;
+
+    /// Estimated speed-up of factorize() from the threads: the work of all
+    /// fronts over that of the busiest thread plus the fronts above the
+    /// subtrees (1 with one thread, or where the tree has no useful split).
+    double
+    estimated_thread_speedup() const
+    {
+      return thread_speedup;
+    }
+
+    /// Threads for factorize(), taken into account by analyze().
+    unsigned int threads = 1;
 
     /// Relaxed supernodes: merge a column group into its child's
     /// supernode while it has at most this many columns and at most this
@@ -78,7 +96,7 @@ namespace PFEM
     // of L; its rows (pivots first, sorted) are
     // rows[row_start[s] .. row_start[s+1]), its factor the column-major
     // block at factor_start[s] (diagonal entries: D).
-    std::vector<int>         first_column, row_start, rows, n_children;
+    std::vector<int>         first_column, row_start, rows;
     std::vector<std::size_t> factor_start;
     std::vector<double>      factor;
 
@@ -86,9 +104,41 @@ namespace PFEM
     // where the rows of a supernode below its pivots go in its parent's.
     std::vector<int> front_index, position_in_parent;
 
-    // Work space of the numerical phase.
-    std::vector<double> front, block, update_values;
-    std::vector<int>    pending_children;
+    // Children of each supernode, ascending.
+    std::vector<int> children_start, children;
+
+    // Work space of the numerical phase: one per thread. Update matrices of
+    // supernodes whose parent is not yet factorised are on a stack, the
+    // children of the next supernode on top.
+    struct Workspace
+    {
+      std::vector<double> front, block, update_values;
+      std::size_t         value_top = 0;
+    };
+    std::vector<Workspace> workspaces;
+
+    // The threads' schedule: the roots of the subtrees that the threads
+    // share out, most work first (a subtree of root r is the supernodes
+    // subtree_first[r] .. r), and the supernodes above them. Those two
+    // kinds keep their update matrices in kept_values (from kept_start)
+    // instead of on a thread's stack.
+    enum class Role : char
+    {
+      in_subtree,
+      subtree_root,
+      above_subtrees
+    };
+    std::vector<int>                 subtree_roots, subtree_first, top_supernodes;
+    std::vector<Role>                role;
+    std::vector<std::size_t>         kept_start;
+    std::vector<double>              kept_values;
+    double                           thread_speedup = 1.;
+
+    void
+    schedule_threads(const std::vector<double> &work);
+
+    void
+    factorize_supernode(int s, const double *value, Workspace &workspace);
   };
 
 
