@@ -11,6 +11,7 @@
 #include <functional>
 #include <numeric>
 #include <stdexcept>
+#include <system_error>
 #include <thread>
 
 namespace PFEM
@@ -464,12 +465,19 @@ namespace PFEM
         }
       catch (...)
         {
-          failure[t] = std::current_exception();
+          failure[t]   = std::current_exception();
+          next_subtree = subtree_roots.size(); // the others stop too
         }
     };
+    // If a thread cannot be started, the running ones take its subtrees.
     std::vector<std::thread> helpers;
-    for (unsigned int t = 1; t < workspaces.size(); ++t)
-      helpers.emplace_back(factorize_subtrees, t);
+    try
+      {
+        for (unsigned int t = 1; t < workspaces.size(); ++t)
+          helpers.emplace_back(factorize_subtrees, t);
+      }
+    catch (const std::system_error &)
+      {}
     factorize_subtrees(0);
     for (std::thread &helper : helpers)
       helper.join();
