@@ -32,6 +32,11 @@ LAWS = [("flow formulation", ""),
         ("water", "subsection Material\n  set Rheology = newtonian\nend\n")]
 
 
+def mesh_study_scene(tag):
+    """The committed mesh-study scene of spacing tag ("1p5mm", ...)."""
+    return os.path.join(ROOT, "prm", "column_collapse", "mesh_study_%s.prm" % tag)
+
+
 def parse_solver(text):
     """'LABEL|Entry=value|...' -> (LABEL, [(Entry, value), ...])."""
     label, *entries = text.split("|")
@@ -83,7 +88,7 @@ def main():
         for index, (law, extra) in enumerate(laws):
             points = []
             for tag, h in SPACINGS:
-                scene = os.path.join(ROOT, "prm", "column_collapse", "mesh_study_%s.prm" % tag)
+                scene = mesh_study_scene(tag)
                 summary, timing, rss_kb = benchmark.run_scene(
                     binary, scene, os.path.join(workdir, "%d_%s" % (index, tag)),
                     extra + "subsection Time stepping\n  set Maximum steps = %d\nend\n"

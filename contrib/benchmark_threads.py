@@ -21,8 +21,10 @@ import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import benchmark  # noqa: E402
+import benchmark_growth  # noqa: E402
 
 ROOT = benchmark.ROOT
+SPACINGS = dict(benchmark_growth.SPACINGS)  # tag -> h [m]
 
 
 def main():
@@ -31,7 +33,8 @@ def main():
     parser.add_argument("--steps", type=int, default=10)
     parser.add_argument("--threads", default="1,2")
     parser.add_argument("--repeat", type=int, default=3)
-    parser.add_argument("--spacings", default="1p5mm,0p75mm,0p375mm")
+    parser.add_argument("--spacings", default=",".join(SPACINGS),
+                        help="comma-separated subset of: " + ", ".join(SPACINGS))
     parser.add_argument("--output", default=os.path.join(ROOT, "doc", "benchmark_threads.md"))
     args = parser.parse_args()
     try:
@@ -56,9 +59,9 @@ def main():
     extra = "subsection Time stepping\n  set Maximum steps = %d\nend\n" % args.steps
     with tempfile.TemporaryDirectory() as workdir:
         for tag in args.spacings.split(","):
-            scene = os.path.join(ROOT, "prm", "column_collapse", "mesh_study_%s.prm" % tag)
-            if not os.path.isfile(scene):
-                sys.exit("--spacings: no scene %s" % scene)
+            if tag not in SPACINGS:
+                sys.exit("--spacings: %r is none of %s" % (tag, ", ".join(SPACINGS)))
+            scene = benchmark_growth.mesh_study_scene(tag)
             fastest, peak_rss_kb = {}, {}
             for _ in range(args.repeat):
                 for threads in thread_counts:
@@ -76,8 +79,8 @@ def main():
                 rss_kb = peak_rss_kb[threads]
                 steps = int(summary["steps"])
                 total, solve = float(timing["total"]), float(timing["3c linear solve"])
-                lines.append("| %s mm | %s | %d | %s | %.0f | %.0f | %.2f | %.2f | %.0f |" % (
-                    tag.replace("p", ".").replace("mm", ""), summary["mesh_nodes_final"],
+                lines.append("| %g mm | %s | %d | %s | %.0f | %.0f | %.2f | %.2f | %.0f |" % (
+                    1e3 * SPACINGS[tag], summary["mesh_nodes_final"],
                     threads, summary["nonlinear_iterations"], 1e3 * total / steps,
                     1e3 * solve / steps, float(first["total"]) / total,
                     float(first["3c linear solve"]) / solve, rss_kb / 1024))

@@ -124,14 +124,17 @@ namespace PFEM
     unsigned int
     factorisation_threads()
     {
-      if (const char *text = std::getenv("DEAL_II_NUM_THREADS"))
-        {
-          char      *end     = nullptr;
-          const long threads = std::strtol(text, &end, 10);
-          if (end != text && *end == '\0' && threads > 0)
-            return std::min<long>(threads, MultithreadInfo::n_cores());
-        }
-      return MultithreadInfo::n_cores();
+      static const unsigned int threads = []() -> unsigned int {
+        if (const char *text = std::getenv("DEAL_II_NUM_THREADS"))
+          {
+            char      *end   = nullptr;
+            const long count = std::strtol(text, &end, 10);
+            if (end != text && *end == '\0' && count > 0)
+              return std::min<long>(count, MultithreadInfo::n_cores());
+          }
+        return MultithreadInfo::n_cores();
+      }();
+      return threads;
     }
 
 

@@ -430,10 +430,8 @@ namespace PFEM
     for (int s = 0; s < n_supernodes; ++s)
       if (role[s] != Role::in_subtree)
         {
-          const std::size_t nu =
-            row_start[s + 1] - row_start[s] - (first_column[s + 1] - first_column[s]);
           kept_start[s] = size;
-          size += nu * nu;
+          size += std::size_t(update_size(s)) * update_size(s);
         }
     kept_values.resize(size);
   }
@@ -513,7 +511,7 @@ namespace PFEM
     for (int k = children_start[s + 1] - 1; k >= children_start[s]; --k)
       {
         const int     c    = children[k];
-        const int     size = row_start[c + 1] - row_start[c] - (first_column[c + 1] - first_column[c]);
+        const int     size = update_size(c);
         const double *U;
         if (role[c] != Role::in_subtree)
           U = kept_values.data() + kept_start[c];

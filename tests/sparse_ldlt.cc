@@ -140,9 +140,10 @@ namespace
     return y;
   }
 
-  /// Relative error of the solution of A x = A x_exact.
-  double
-  solution_error(SparseLDLT &solver, const CompressedRows &A)
+  /// x_exact (a fixed smooth vector) and the solution of A x = A x_exact
+  /// by a new factorisation.
+  std::pair<std::vector<double>, std::vector<double>>
+  solve_known_system(SparseLDLT &solver, const CompressedRows &A)
   {
     std::vector<double> x_exact(A.n);
     for (int i = 0; i < A.n; ++i)
@@ -151,6 +152,14 @@ namespace
     std::vector<double>       x(A.n);
     solver.factorize(A.value.data());
     solver.solve(b.data(), x.data());
+    return {x_exact, x};
+  }
+
+  /// Relative error of the solution of A x = A x_exact.
+  double
+  solution_error(SparseLDLT &solver, const CompressedRows &A)
+  {
+    const auto [x_exact, x] = solve_known_system(solver, A);
     double error = 0., norm = 0.;
     for (int i = 0; i < A.n; ++i)
       {
@@ -191,21 +200,16 @@ namespace
   void
   check_threads(const std::string &name, const Entries &K)
   {
-    const CompressedRows A = compress(K);
-    std::vector<double>  x_exact(A.n);
-    for (int i = 0; i < A.n; ++i)
-      x_exact[i] = std::cos(0.21 * i);
-    const std::vector<double>        b = multiply(A, x_exact);
-    std::vector<std::vector<double>> x(2, std::vector<double>(A.n));
+    const CompressedRows             A = compress(K);
+    std::vector<std::vector<double>> x(2);
     double                           speedup = 0.;
     for (const unsigned int threads : {1u, 2u})
       {
         SparseLDLT solver;
         solver.threads = threads;
         solver.analyze(A.n, A.row_start.data(), A.column.data());
-        speedup = solver.estimated_thread_speedup();
-        solver.factorize(A.value.data());
-        solver.solve(b.data(), x[threads - 1].data());
+        speedup        = solver.estimated_thread_speedup();
+        x[threads - 1] = solve_known_system(solver, A).second;
       }
     dealii::deallog << name << ", 2 threads: tree split (estimated speed-up above 1.2): "
                     << PFEMTests::check(speedup > 1.2)

@@ -134,6 +134,14 @@ namespace PFEM
     std::vector<double>              kept_values;
     double                           thread_speedup = 1.;
 
+    /// Rows of supernode s below its pivots: its update matrix is
+    /// update_size(s) x update_size(s).
+    int
+    update_size(const int s) const
+    {
+      return (row_start[s + 1] - row_start[s]) - (first_column[s + 1] - first_column[s]);
+    }
+
     void
     schedule_threads(const std::vector<double> &work);
 
