@@ -47,15 +47,16 @@ def main():
     binary = os.path.join(args.build, "step-pfem")
 
     lines = ["# One thread against several", "",
-             "Mesh-study geometry (a_i = 10), the first %d steps from rest; the thread "
+             "Mesh-study geometry (a_i = 10), the first %d steps from rest (fewer where "
+             "the scene ends first; the steps are counted in the table); the thread "
              "counts alternate within each of %d repetitions, and the fastest run of each "
              "case is kept. Written by `%s`. Machine: %s; %s." % (
                  args.steps, args.repeat,
                  shlex.join(["contrib/benchmark_threads.py"] + sys.argv[1:]),
                  benchmark.machine(), benchmark.build_flavour(args.build)),
-             "", "| h | mesh nodes | threads | nonlinear iterations | ms per step "
+             "", "| h | mesh nodes | threads | steps | nonlinear iterations | ms per step "
              "| ms of linear solve per step | step speed-up | solve speed-up | peak RSS [MB] |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|"]
     extra = "subsection Time stepping\n  set Maximum steps = %d\nend\n" % args.steps
     with tempfile.TemporaryDirectory() as workdir:
         for tag in args.spacings.split(","):
@@ -79,9 +80,9 @@ def main():
                 rss_kb = peak_rss_kb[threads]
                 steps = int(summary["steps"])
                 total, solve = float(timing["total"]), float(timing["3c linear solve"])
-                lines.append("| %g mm | %s | %d | %s | %.0f | %.0f | %.2f | %.2f | %.0f |" % (
-                    1e3 * SPACINGS[tag], summary["mesh_nodes_final"],
-                    threads, summary["nonlinear_iterations"], 1e3 * total / steps,
+                lines.append("| %g mm | %s | %d | %d | %s | %.0f | %.0f | %.2f | %.2f | %.0f |" % (
+                    1e3 * SPACINGS[tag], summary["mesh_nodes_final"], threads, steps,
+                    summary["nonlinear_iterations"], 1e3 * total / steps,
                     1e3 * solve / steps, float(first["total"]) / total,
                     float(first["3c linear solve"]) / solve, rss_kb / 1024))
                 print(lines[-1], flush=True)
