@@ -16,13 +16,15 @@ knob varied (one at a time), also a PNG of its runs' final deposit surfaces.
 
 Usage: contrib/tradeoff_study.py SCENE.prm [--jobs N] [--build DIR] [--out DIR]
            [--spacings 3e-3,1.5e-3,0.75e-3] [--extra-spacings 0.75e-3] [--quick]
-           [--vary KNOB,...] [--reference-from-varied]
+           [--vary KNOB,...] [--reference-from-varied] [--values KNOB=V1,V2,...]
 --quick: a coarse demonstration grid (spacings 5 and 3 mm) that runs in minutes.
 --vary: vary only the named knobs (with the base point and the reference run);
 the table and figure then get the knob names as a suffix (and "_full" with
 --grid full). --reference-from-varied: the reference refines only the varied
 knobs (with --vary h, the finest spacing at the base point's dt_max and
-tolerance).
+tolerance). --values dt_max=4e-4,2e-4: the grid takes only those values of
+the knob (with --grid full, to keep the product affordable); the reference
+stays the finest of the knob's values, so it is run in addition.
 """
 import argparse
 import csv
@@ -75,22 +77,25 @@ def base_point(all_knobs):
     return {name: b for name, _, _, b in all_knobs}
 
 
-def grid(all_knobs, full, vary=None, reference_from_varied=False):
+def grid(all_knobs, full, vary=None, reference_from_varied=False, grid_values=None):
     """The runs, and the reference: the base point with the smallest spacing,
     time step and tolerance of the grid (reference_from_varied: of those
     among the varied knobs only). vary: the knobs to vary (None: all); full:
-    every combination of their values, the other knobs at the base point."""
+    every combination of their values, the other knobs at the base point.
+    grid_values: {knob: values} that the varied knobs take instead of all
+    their values; the reference is still the finest of all of them."""
     base = base_point(all_knobs)
+    grid_values = grid_values or {}
+    varied = [(name, grid_values.get(name, values), b) for name, _, values, b in all_knobs
+              if vary is None or name in vary]
     points = []
     if full:
-        varied = [k for k in all_knobs if vary is None or k[0] in vary]
-        for values in itertools.product(*[v for _, _, v, _ in varied]):
-            points.append(dict(base, **dict(zip([n for n, _, _, _ in varied], values))))
+        for values in itertools.product(*[v for _, v, _ in varied]):
+            points.append(dict(base, **dict(zip([n for n, _, _ in varied], values))))
     else:
         points.append(dict(base))
-        for name, _, values, b in all_knobs:
-            if vary is None or name in vary:
-                points += [dict(base, **{name: v}) for v in values if v != b]
+        for name, values, b in varied:
+            points += [dict(base, **{name: v}) for v in values if v != b]
     refined = [name for name in ("h", "dt_max", "tolerance")
                if not (reference_from_varied and vary) or name in vary]
     finest = dict(base, **{name: min(values, key=float) for name, _, values, _ in all_knobs
@@ -147,6 +152,24 @@ def pareto(points):
     return front
 
 
+def parse_grid_values(options, all_knobs):
+    """--values KNOB=V1,V2 options as {knob: [values]}; each value must be one
+    of the knob's own values."""
+    known = {name: values for name, _, values, _ in all_knobs}
+    grid_values = {}
+    for option in options:
+        name, _, text = option.partition("=")
+        values = [v for v in text.split(",") if v]
+        if name not in known or not values or any(v not in known[name] for v in values):
+            sys.exit("--values %s: expected KNOB=V1,V2,... with KNOB one of %s and values among "
+                     "its own (%s)" % (option, ", ".join(known),
+                                       "; ".join("%s: %s" % (n, ",".join(v))
+                                                 for n, v in known.items() if n == name)
+                                       or "unknown knob"))
+        grid_values[name] = values
+    return grid_values
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scene")
@@ -161,6 +184,10 @@ def main():
     parser.add_argument("--extra-spacings", default="",
                         help="further spacings run at the base point only, not part of "
                              "the reference (e.g. a finer one too costly for the grid)")
+    parser.add_argument("--values", action="append", default=[], metavar="KNOB=V1,V2,...",
+                        help="the values a varied knob takes in the grid (a subset of its "
+                             "values, to make a full grid affordable); the reference run "
+                             "is still the finest of all its values. May be repeated")
     parser.add_argument("--reference-from-varied", action="store_true",
                         help="the reference run refines only the varied knobs among spacing, "
                              "dt_max and tolerance (e.g. --vary h: the finest spacing at the "
@@ -174,8 +201,9 @@ def main():
     if unknown:
         sys.exit("--vary: unknown knob(s) %s; known: %s" % (
             ", ".join(unknown), ", ".join(name for name, _, _, _ in all_knobs)))
+    grid_values = parse_grid_values(args.values, all_knobs)
     points, finest = grid(all_knobs, args.grid == "full", vary or None,
-                          args.reference_from_varied)
+                          args.reference_from_varied, grid_values)
     suffix = (("_quick" if args.quick else "") + "".join("_" + k for k in sorted(vary)) +
               ("_full" if args.grid == "full" else ""))
     points += [dict(base_point(all_knobs), h=h) for h in args.extra_spacings.split(",") if h]
@@ -242,8 +270,8 @@ def main():
 
     md = os.path.join(ROOT, "doc", "tradeoff_%s%s.md" % (scene_name, suffix))
     lines = ["# Speed-accuracy trade: %s%s" % (scene_name, " (quick grid)" if args.quick else ""), "",
-             "Written by `contrib/tradeoff_study.py %s%s%s%s%s%s%s`. %s; the reference is the "
-             "finest run of the grid%s%s. Pareto "
+             "Written by `contrib/tradeoff_study.py %s%s%s%s%s%s%s%s`. %s; the reference is the "
+             "finest run of the grid%s%s%s. Pareto "
              "front (wall time against profile difference) marked with *. Figure: `%s`.%s "
              "Machine: %s." % (
                  os.path.relpath(args.scene, ROOT), " --quick" if args.quick else "",
@@ -252,11 +280,14 @@ def main():
                  " --vary " + args.vary if vary else "",
                  " --grid full" if args.grid == "full" else "",
                  " --reference-from-varied" if args.reference_from_varied else "",
+                 "".join(" --values " + v for v in args.values),
                  "Every combination of the varied knobs' values, the others at the base point"
                  if args.grid == "full" else "One knob varied at a time around the base point",
                  " (the extra spacings are not part of it)" if args.extra_spacings else "",
                  " in the varied knobs (the others at the base point)"
                  if args.reference_from_varied else "",
+                 " (with --values: at the smallest spacing, dt_max and tolerance of the knobs, "
+                 "outside the values that the grid takes)" if args.values else "",
                  os.path.relpath(png, ROOT),
                  " Final deposit surfaces: `%s`." % os.path.relpath(profiles_png, ROOT)
                  if profiles_png else "", machine()), "",
