@@ -82,20 +82,19 @@ def run_case(binary, n_across, end_time, workdir, variant=""):
 
 
 REPEAT = 3  # runs per case; the fastest is reported (set by --repeat)
-THREADS = 1  # DEAL_II_NUM_THREADS of the runs (benchmark_growth.py --threads)
 
 
-def run_scene(binary, scene, outdir, extra="", repeat=None):
-    """Run scene (plus the entries in extra) with timing, repeat (default
-    REPEAT) times; summary and timing of the fastest run, the largest peak
-    RSS."""
+def run_scene(binary, scene, outdir, extra="", repeat=None, threads=1):
+    """Run scene (plus the entries in extra) with timing on DEAL_II_NUM_THREADS
+    = threads, repeat (default REPEAT) times; summary and timing of the
+    fastest run, the largest peak RSS."""
     prm = outdir + ".prm"
     with open(prm, "w") as f:
         f.write(f"include {scene}\n"
                 f"subsection Output\n  set Directory = {outdir}\n"
                 f"  set VTU interval = 10\n  set Print interval = 0\n"
                 f"  set Timing = true\n  set Overwrite = true\nend\n" + extra)
-    env = dict(os.environ, DEAL_II_NUM_THREADS=str(THREADS), OMP_NUM_THREADS="1")
+    env = dict(os.environ, DEAL_II_NUM_THREADS=str(threads), OMP_NUM_THREADS="1")
     cmd = ["/usr/bin/time", "-v", binary, prm]
     fastest, peak_rss_kb = None, 0
     for _ in range(repeat or REPEAT):

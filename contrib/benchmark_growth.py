@@ -67,7 +67,6 @@ def main():
     args = parser.parse_args()
     if args.threads < 1:
         sys.exit("--threads %d: must be at least 1" % args.threads)
-    benchmark.THREADS = args.threads
     laws = [l for l in LAWS if l[0] in args.laws.split(",")]
     if args.solver:
         laws = [("%s, %s" % (law, label), extra + flow_solver_entries(entries))
@@ -92,7 +91,7 @@ def main():
                 summary, timing, rss_kb = benchmark.run_scene(
                     binary, scene, os.path.join(workdir, "%d_%s" % (index, tag)),
                     extra + "subsection Time stepping\n  set Maximum steps = %d\nend\n"
-                    % args.steps)
+                    % args.steps, threads=args.threads)
                 steps = int(summary["steps"])
                 ms = 1e3 * float(timing["total"]) / steps
                 solve = 1e3 * float(timing.get("3c linear solve", 0.)) / steps

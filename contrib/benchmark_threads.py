@@ -66,10 +66,9 @@ def main():
             fastest, peak_rss_kb = {}, {}
             for _ in range(args.repeat):
                 for threads in thread_counts:
-                    benchmark.THREADS = threads
                     summary, timing, rss_kb = benchmark.run_scene(
                         binary, scene, os.path.join(workdir, "%s_%d" % (tag, threads)),
-                        extra, repeat=1)
+                        extra, repeat=1, threads=threads)
                     if (threads not in fastest or
                             float(timing["total"]) < float(fastest[threads][1]["total"])):
                         fastest[threads] = (summary, timing)

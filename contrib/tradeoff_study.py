@@ -152,20 +152,19 @@ def pareto(points):
     return front
 
 
-def parse_grid_values(options, all_knobs):
-    """--values KNOB=V1,V2 options as {knob: [values]}; each value must be one
-    of the knob's own values."""
-    known = {name: values for name, _, values, _ in all_knobs}
+def parse_grid_values(options, all_knobs, vary):
+    """--values KNOB=V1,V2 options as {knob: [values]}; the knob must be one
+    of the varied ones (vary; empty: all) and each value one of its own."""
+    known = {name: values for name, _, values, _ in all_knobs if not vary or name in vary}
     grid_values = {}
     for option in options:
         name, _, text = option.partition("=")
         values = [v for v in text.split(",") if v]
         if name not in known or not values or any(v not in known[name] for v in values):
-            sys.exit("--values %s: expected KNOB=V1,V2,... with KNOB one of %s and values among "
-                     "its own (%s)" % (option, ", ".join(known),
-                                       "; ".join("%s: %s" % (n, ",".join(v))
-                                                 for n, v in known.items() if n == name)
-                                       or "unknown knob"))
+            sys.exit("--values %s: expected KNOB=V1,V2,... with KNOB one of the varied knobs "
+                     "(%s) and values among its own (%s)" % (
+                         option, ", ".join(known),
+                         ",".join(known[name]) if name in known else "not a varied knob"))
         grid_values[name] = values
     return grid_values
 
@@ -201,7 +200,7 @@ def main():
     if unknown:
         sys.exit("--vary: unknown knob(s) %s; known: %s" % (
             ", ".join(unknown), ", ".join(name for name, _, _, _ in all_knobs)))
-    grid_values = parse_grid_values(args.values, all_knobs)
+    grid_values = parse_grid_values(args.values, all_knobs, vary)
     points, finest = grid(all_knobs, args.grid == "full", vary or None,
                           args.reference_from_varied, grid_values)
     suffix = (("_quick" if args.quick else "") + "".join("_" + k for k in sorted(vary)) +
