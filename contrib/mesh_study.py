@@ -59,6 +59,27 @@ def profile_difference(a, b, h_inf):
     return math.sqrt(sum(squares) / len(squares)) / h_inf
 
 
+def surface_difference(run_dir, reference_dir):
+    """RMS difference [m] of the final deposit surfaces y(x) of two runs, at
+    the first run's x (the reference's surface interpolated, its first y
+    before its first x, 0 beyond its last)."""
+    a, b = read_profile(run_dir), read_profile(reference_dir)
+    if not a or not b:
+        return float("nan")
+    xs, ys = zip(*b)
+
+    def at(x):
+        if x <= xs[0]:
+            return ys[0]
+        for i in range(1, len(xs)):
+            if x <= xs[i]:
+                w = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
+                return (1 - w) * ys[i - 1] + w * ys[i]
+        return 0.
+
+    return math.sqrt(sum((y - at(x)) ** 2 for x, y in a) / len(a))
+
+
 def plot_profiles(curves, path, title):
     """The final deposit surfaces of curves = [(legend label, run directory)]
     overlaid, into the PNG path."""

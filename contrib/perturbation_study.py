@@ -13,7 +13,8 @@ significant.
 
 Writes one table (--output, default doc/perturbation_study.md, and a .csv next
 to it): per scene and run l_inf, h_inf, their difference to the base run,
-nonlinear iterations, steps and wall time; per scene the range of l_inf and
+the RMS difference of the final deposit surface to the base run's, nonlinear
+iterations, steps and wall time; per scene the range of l_inf and
 h_inf, the spread (max - min) / mean, and the range of the error against the
 measurement where the shared data has one.
 
@@ -33,6 +34,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import mesh_study  # noqa: E402
 import validate_columns  # noqa: E402
 from benchmark import machine  # noqa: E402
 
@@ -45,7 +47,7 @@ PERTURBATIONS = [("gravity+1e-7", GRAVITY, lambda g: g + 1e-7),
                  ("gravity-1e-7", GRAVITY, lambda g: g - 1e-7),
                  ("dt_max-1e-5", DT_MAX, lambda dt: dt * (1 - 1e-5))]
 COLUMNS = ["scene", "run", "l_inf_mm", "h_inf_mm", "l_inf_vs_base", "h_inf_vs_base",
-           "nonlinear_iterations", "steps", "wall_time_s", "outcome"]
+           "surface_vs_base_mm", "nonlinear_iterations", "steps", "wall_time_s", "outcome"]
 
 
 def name_of(scene):
@@ -63,10 +65,10 @@ def used_value(run_dir, entry):
 
 def scene_rows(scene, runs):
     """Table rows of one scene, base first; runs: [(run name, outcome,
-    summary)]."""
-    base = runs[0][2]
+    summary, run directory)]."""
+    base, base_dir = runs[0][2], runs[0][3]
     rows = []
-    for run, outcome, summary in runs:
+    for run, outcome, summary, run_dir in runs:
         row = dict.fromkeys(COLUMNS, "")
         row.update(scene=name_of(scene), run=run, outcome=outcome)
         if summary:
@@ -77,14 +79,16 @@ def scene_rows(scene, runs):
                        wall_time_s="%.0f" % summary["wall_time_s"])
             if base:
                 row.update(l_inf_vs_base=percent(summary["l_inf_m"], base["l_inf_m"]),
-                           h_inf_vs_base=percent(summary["h_inf_m"], base["h_inf_m"]))
+                           h_inf_vs_base=percent(summary["h_inf_m"], base["h_inf_m"]),
+                       surface_vs_base_mm="%.2f" % (
+                           1e3 * mesh_study.surface_difference(run_dir, base_dir)))
         rows.append(row)
     return rows
 
 
 def spread_line(scene, runs):
     """One sentence on the range of l_inf and h_inf over the runs of a scene."""
-    done = [summary for _, _, summary in runs if summary]
+    done = [summary for _, _, summary, _ in runs if summary]
     if len(done) < 2:
         return "- %s: fewer than two runs finished." % name_of(scene)
     parts = []
@@ -114,7 +118,7 @@ def ensemble(out, label, scene):
 def comparison_line(scene, runs, other, other_label):
     """The means of l_inf and h_inf over this scene's runs against those of
     another label's runs, and the range of the differences of single runs."""
-    done = [summary for _, _, summary in runs if summary]
+    done = [summary for _, _, summary, _ in runs if summary]
     if not done or not other:
         return "- %s: no runs to compare with %s." % (name_of(scene), other_label)
     parts = []
@@ -168,16 +172,18 @@ def main():
     rows = validate_columns.run_many(perturbed, args.jobs, args.build, args.out,
                                      collect_only=args.collect_only)
 
+    def run_dir(task):
+        return os.path.join(args.out, task[1], name_of(task[0]))
+
     def summary(task, row):
-        if row["outcome"] != "ok":
-            return {}
-        return validate_columns.read_summary(os.path.join(args.out, task[1], name_of(task[0])))
+        return validate_columns.read_summary(run_dir(task)) if row["outcome"] == "ok" else {}
 
     table, lines, comparisons = [], [], []
     for scene, base_row in zip(scenes, base):
-        runs = [("base", base_row["outcome"],
-                 summary((scene, os.path.join(args.label, "base")), base_row))] + [
-            (os.path.basename(task[1]), row["outcome"], summary(task, row))
+        base_task = (scene, os.path.join(args.label, "base"))
+        runs = [("base", base_row["outcome"], summary(base_task, base_row),
+                 run_dir(base_task))] + [
+            (os.path.basename(task[1]), row["outcome"], summary(task, row), run_dir(task))
             for task, row in zip(perturbed, rows) if task[0] == scene]
         table += scene_rows(scene, runs)
         lines.append(spread_line(scene, runs))

@@ -6,11 +6,12 @@ discretisation, nonlinear tolerance, alpha, nonlinear solver, regularisation,
 remesh displacement, free-surface alpha, nonlinear velocity scale, volume
 correction, Newton fraction, maximum time step at rest;
 --grid full takes the product of the varied knobs' values instead). Each
-run writes one row of <out>/tradeoff.csv: wall time, steps, nonlinear
-iterations, l_inf, h_inf, the profile difference to the reference run (the
+run writes one row of <out>/tradeoff.csv: wall time, steps, step cuts,
+nonlinear iterations, l_inf, h_inf, the profile difference to the reference run (the
 finest point of the grid: the smallest spacing, dt and tolerance), the
 volume change and the error against the measurement where the scene has
-one. Then doc/tradeoff_<scene>.md and a
+one. Then doc/tradeoff_<scene>.md (ending with the observed orders of every
+halving sequence in h and dt_max that the grid holds) and a
 PNG of wall time against error with the Pareto front marked; with a single
 knob varied (one at a time), also a PNG of its runs' final deposit surfaces.
 
@@ -116,23 +117,56 @@ def label(point):
                     if UNLABELLED_DEFAULTS.get(k) != v)
 
 
-def profile_difference(run, reference):
-    """RMS difference of the deposit surfaces y(x) [m], on the coarser x grid."""
-    a, b = mesh_study.read_profile(run), mesh_study.read_profile(reference)
-    if not a or not b:
-        return float("nan")
-    xs, ys = zip(*b)
+def halving_sequences(table, run_dirs, knob, knob_names):
+    """The runs of the table that differ only in knob, grouped by the values of
+    the other knobs, each group sorted coarse to fine: [(fixed, [(row, run)])]
+    for the groups of at least three values, each half the one before."""
+    groups = {}
+    for row, run in zip(table, run_dirs):
+        fixed = tuple((k, row[k]) for k in knob_names if k != knob)
+        groups.setdefault(fixed, []).append((row, run))
+    sequences = []
+    for fixed, runs in groups.items():
+        runs.sort(key=lambda run: -float(run[0][knob]))
+        values = [float(row[knob]) for row, _ in runs]
+        if len(runs) >= 3 and all(abs(a / b - 2.) < 1e-6 for a, b in zip(values, values[1:])):
+            sequences.append((fixed, runs))
+    return sequences
 
-    def at(x):
-        if x <= xs[0]:
-            return ys[0]
-        for i in range(1, len(xs)):
-            if x <= xs[i]:
-                w = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
-                return (1 - w) * ys[i - 1] + w * ys[i]
-        return 0.
 
-    return math.sqrt(sum((y - at(x)) ** 2 for x, y in a) / len(a))
+def order(coarse, fine):
+    """Observed order from two successive differences of a halving sequence
+    ("n/a" where one of them is zero)."""
+    return "%.2f" % math.log2(coarse / fine) if coarse > 0 and fine > 0 else "n/a"
+
+
+def observed_orders(table, run_dirs, knob_names, varied):
+    """Markdown lines: for each halving sequence in h or dt_max, l_inf and the
+    RMS difference between the surfaces of successive runs, with the orders
+    they give (log2 of the ratio of successive differences)."""
+    lines = []
+    for knob in ("h", "dt_max"):
+        for fixed, runs in halving_sequences(table, run_dirs, knob, knob_names):
+            l_inf = [float(row["l_inf_mm"]) for row, _ in runs]
+            l_steps = [abs(a - b) for a, b in zip(l_inf, l_inf[1:])]
+            surface_steps = [1e3 * mesh_study.surface_difference(a, b)
+                             for (_, a), (_, b) in zip(runs, runs[1:])]
+            lines.append("| %s | %s | %s | %s | %s | %s | %s |" % (
+                knob, ", ".join("%s %s" % kv for kv in fixed if kv[0] in varied) or "base point",
+                ", ".join(row[knob] for row, _ in runs),
+                ", ".join("%.1f" % v for v in l_inf),
+                ", ".join(order(a, b) for a, b in zip(l_steps, l_steps[1:])),
+                ", ".join("%.2f" % d for d in surface_steps),
+                ", ".join(order(a, b) for a, b in zip(surface_steps, surface_steps[1:]))))
+    if not lines:
+        return []
+    return ["", "## Observed orders", "",
+            "Each sequence halves h or dt_max with the other knobs fixed. Orders are "
+            "log2 of the ratio of successive differences, from l_inf and from the RMS "
+            "difference between the deposit surfaces of successive runs; an order means "
+            "something only where the differences shrink steadily.", "",
+            "| knob | fixed | values | l_inf [mm] | l_inf orders | surface differences "
+            "[mm] | surface orders |", "|---|---|---|---|---|---|---|"] + lines
 
 
 def is_number(text):
@@ -225,9 +259,11 @@ def main():
         run_dirs.append(run)
         error = row["l_inf_error_pct"]
         table.append(dict(point, wall_time_s=row["wall_time_s"], steps=row["steps"],
+                          step_cuts=row["step_cuts"],
                           nonlinear_iterations=row["nonlinear_iterations"],
                           l_inf_mm=row["l_inf_mm"], h_inf_mm=row["h_inf_mm"],
-                          profile_difference_mm="%.2f" % (1e3 * profile_difference(run, reference)),
+                          profile_difference_mm="%.2f" % (
+                              1e3 * mesh_study.surface_difference(run, reference)),
                           volume_change_pct=row["volume_change_pct"],
                           l_inf_error_pct=error, h_inf_error_pct=row["h_inf_error_pct"],
                           reference="yes" if point == finest else ""))
@@ -241,10 +277,17 @@ def main():
     # only two numbers and its own scatter).
     cost_error = [(float(r["wall_time_s"]), float(r["profile_difference_mm"])) for r in table]
     front = pareto(cost_error)
+    # The reference run (difference 0 by definition) is drawn as a vertical
+    # line at its wall time, not as a point on the logarithmic axis.
     figure, axes = plt.subplots(figsize=(6, 4))
-    axes.loglog([t for t, _ in cost_error], [max(e, 1e-3) for _, e in cost_error], "o", ms=4)
-    fp = sorted(cost_error[i] for i in front)
-    axes.loglog([t for t, _ in fp], [max(e, 1e-3) for _, e in fp], "r-o", ms=5, label="Pareto front")
+    others = [(t, e) for (t, e), r in zip(cost_error, table) if r["reference"] != "yes"]
+    axes.loglog([t for t, _ in others], [e for _, e in others], "o", ms=4)
+    fp = sorted(cost_error[i] for i in front if table[i]["reference"] != "yes")
+    axes.loglog([t for t, _ in fp], [e for _, e in fp], "r-o", ms=5, label="Pareto front")
+    for r in table:
+        if r["reference"] == "yes":
+            axes.axvline(float(r["wall_time_s"]), color="k", ls="--", lw=1,
+                         label="reference run (difference 0)")
     axes.set_xlabel("wall time [s]")
     axes.set_ylabel("profile difference to the reference run [mm]")
     axes.set_title(scene_name)
@@ -294,6 +337,8 @@ def main():
     for i, r in enumerate(table):
         lines.append("| " + " | ".join(str(r[c]) for c in columns) + " | %s |" %
                      ("*" if i in front else ""))
+    knob_names = [name for name, _, _, _ in all_knobs]
+    lines += observed_orders(table, run_dirs, knob_names, vary or knob_names)
     if failed:
         lines += ["", "Runs that did not reach their end (not in the table or the figure):", ""]
         lines += ["- %s: %s" % (", ".join("%s = %s" % kv for kv in sorted(point.items())), outcome)
