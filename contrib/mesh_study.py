@@ -62,7 +62,9 @@ def profile_difference(a, b, h_inf):
 def surface_difference(run_dir, reference_dir):
     """RMS difference [m] of the final deposit surfaces y(x) of two runs, at
     the first run's x (the reference's surface interpolated, its first y
-    before its first x, 0 beyond its last)."""
+    before its first x, 0 beyond its last). Unlike profile_difference(), not
+    relative and not on the union of both runs' x: the trade and perturbation
+    studies' measure."""
     a, b = read_profile(run_dir), read_profile(reference_dir)
     if not a or not b:
         return float("nan")

@@ -80,8 +80,8 @@ def scene_rows(scene, runs):
             if base:
                 row.update(l_inf_vs_base=percent(summary["l_inf_m"], base["l_inf_m"]),
                            h_inf_vs_base=percent(summary["h_inf_m"], base["h_inf_m"]),
-                       surface_vs_base_mm="%.2f" % (
-                           1e3 * mesh_study.surface_difference(run_dir, base_dir)))
+                           surface_vs_base_mm="%.2f" % (
+                               1e3 * mesh_study.surface_difference(run_dir, base_dir)))
         rows.append(row)
     return rows
 

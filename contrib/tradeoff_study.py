@@ -281,9 +281,10 @@ def main():
     # line at its wall time, not as a point on the logarithmic axis.
     figure, axes = plt.subplots(figsize=(6, 4))
     others = [(t, e) for (t, e), r in zip(cost_error, table) if r["reference"] != "yes"]
-    axes.loglog([t for t, _ in others], [e for _, e in others], "o", ms=4)
+    axes.loglog([t for t, _ in others], [max(e, 1e-3) for _, e in others], "o", ms=4)
     fp = sorted(cost_error[i] for i in front if table[i]["reference"] != "yes")
-    axes.loglog([t for t, _ in fp], [e for _, e in fp], "r-o", ms=5, label="Pareto front")
+    axes.loglog([t for t, _ in fp], [max(e, 1e-3) for _, e in fp], "r-o", ms=5,
+                label="Pareto front")
     for r in table:
         if r["reference"] == "yes":
             axes.axvline(float(r["wall_time_s"]), color="k", ls="--", lw=1,
