@@ -68,16 +68,10 @@ def surface_difference(run_dir, reference_dir):
     a, b = read_profile(run_dir), read_profile(reference_dir)
     if not a or not b:
         return float("nan")
-    xs, ys = zip(*b)
+    x_first, y_first = b[0]
 
     def at(x):
-        if x <= xs[0]:
-            return ys[0]
-        for i in range(1, len(xs)):
-            if x <= xs[i]:
-                w = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
-                return (1 - w) * ys[i - 1] + w * ys[i]
-        return 0.
+        return y_first if x <= x_first else interpolate(b, x)
 
     return math.sqrt(sum((y - at(x)) ** 2 for x, y in a) / len(a))
 
