@@ -1644,31 +1644,6 @@ namespace PFEM
 
 
 
-  // Eigen's sparse direct solvers on a copy of the (serial) Epetra matrix.
-  // The symbolic analysis is kept across the Picard iterations of a mesh.
-  template <int dim>
-  struct FlowSolver<dim>::EigenSolvers
-  {
-    using ColumnMatrix = Eigen::SparseMatrix<double, Eigen::ColMajor, int>;
-    using RowMatrix    = Eigen::SparseMatrix<double, Eigen::RowMajor, int>;
-
-    Eigen::SimplicialLDLT<ColumnMatrix, Eigen::Lower, Eigen::AMDOrdering<int>> ldlt;
-    SparseLDLT                                                                 supernodal;
-    Eigen::SparseLU<ColumnMatrix, Eigen::COLAMDOrdering<int>>                  lu;
-    bool pattern_analyzed = false;
-    bool factorised       = false; ///< ldlt holds a factor of this mesh
-
-    std::vector<int>    row_start, column;
-    std::vector<double> value;
-  };
-
-
-
-  template <int dim>
-  FlowSolver<dim>::~FlowSolver() = default;
-
-
-
   namespace
   {
     bool
@@ -1708,6 +1683,121 @@ namespace PFEM
         }
     }
   } // namespace
+
+
+
+  // Eigen's sparse direct solvers and the supernodal LDLT, on the (serial)
+  // Epetra matrix in compressed rows. The symbolic analysis is kept across
+  // the Picard iterations of a mesh.
+  template <int dim>
+  struct FlowSolver<dim>::EigenSolvers
+  {
+    using ColumnMatrix = Eigen::SparseMatrix<double, Eigen::ColMajor, int>;
+    using RowMatrix    = Eigen::SparseMatrix<double, Eigen::RowMajor, int>;
+
+    Eigen::SimplicialLDLT<ColumnMatrix, Eigen::Lower, Eigen::AMDOrdering<int>> ldlt;
+    SparseLDLT                                                                 supernodal;
+    Eigen::SparseLU<ColumnMatrix, Eigen::COLAMDOrdering<int>>                  lu;
+    bool pattern_analyzed = false;
+    bool factorised       = false; ///< ldlt holds a factor of this mesh
+
+    /// A matrix in compressed rows, sorted by column (serial: local indices
+    /// are global indices).
+    struct Rows
+    {
+      int     n;
+      int    *row_start;
+      int    *column;
+      double *value;
+    };
+
+    /// Epetra's own arrays when its storage is contiguous and sorted, as
+    /// after FillComplete(); else a sorted copy kept here.
+    Rows
+    rows_of(const Epetra_CrsMatrix &matrix)
+    {
+      Rows rows{matrix.NumMyRows(), nullptr, nullptr, nullptr};
+      if (!(matrix.StorageOptimized() &&
+            matrix.ExtractCrsDataPointers(rows.row_start, rows.column, rows.value) == 0 &&
+            rows_are_sorted(rows.n, rows.row_start, rows.column)))
+        {
+          copy_sorted_rows(matrix, *this);
+          rows.row_start = row_start.data();
+          rows.column    = column.data();
+          rows.value     = value.data();
+        }
+      return rows;
+    }
+
+    /// LDLT of a symmetric matrix (its compressed rows are its compressed
+    /// columns), analysing the pattern first on a new mesh.
+    void
+    factorize_symmetric(const Rows &rows, const bool use_supernodal)
+    {
+      if (use_supernodal)
+        {
+          if (!pattern_analyzed)
+            {
+              supernodal.threads = factorisation_threads();
+              supernodal.analyze(rows.n, rows.row_start, rows.column);
+            }
+          try
+            {
+              supernodal.factorize(rows.value);
+            }
+          catch (const std::runtime_error &failure)
+            {
+              throw NumericalFailure(std::string("Supernodal LDLT: ") + failure.what());
+            }
+        }
+      else
+        {
+          const Eigen::Map<const ColumnMatrix> columns(
+            rows.n, rows.n, rows.row_start[rows.n], rows.row_start, rows.column, rows.value);
+          if (!pattern_analyzed)
+            ldlt.analyzePattern(columns);
+          ldlt.factorize(columns);
+          if (ldlt.info() != Eigen::Success)
+            throw NumericalFailure("Eigen LDLT factorisation failed (matrix not "
+                                   "quasi-definite?)");
+        }
+      factorised = true;
+    }
+
+    /// A^-1 r with the LDLT factor of factorize_symmetric().
+    Eigen::VectorXd
+    apply_inverse(const Eigen::VectorXd &r, const bool use_supernodal) const
+    {
+      if (!use_supernodal)
+        return ldlt.solve(r);
+      Eigen::VectorXd y(r.size());
+      supernodal.solve(r.data(), y.data());
+      return y;
+    }
+
+    /// x = A^-1 b by sparse LU, for unsymmetric matrices.
+    void
+    solve_unsymmetric(const Rows &rows, const double *b, double *x)
+    {
+      const ColumnMatrix columns = Eigen::Map<const RowMatrix>(
+        rows.n, rows.n, rows.row_start[rows.n], rows.row_start, rows.column, rows.value);
+      if (!pattern_analyzed)
+        lu.analyzePattern(columns);
+      lu.factorize(columns);
+      if (lu.info() != Eigen::Success)
+        throw NumericalFailure("Eigen SparseLU factorisation failed: " + lu.lastErrorMessage());
+      const Eigen::Map<const Eigen::VectorXd> rhs(b, rows.n);
+      Eigen::Map<Eigen::VectorXd>(x, rows.n) = lu.solve(rhs);
+    }
+
+    std::vector<int>    row_start, column;
+    std::vector<double> value;
+  };
+
+
+
+  template <int dim>
+  FlowSolver<dim>::~FlowSolver() = default;
 
 
 
@@ -1772,136 +1862,78 @@ namespace PFEM
   {
     if (!eigen)
       eigen = std::make_unique<EigenSolvers>();
-    EigenSolvers &e = *eigen;
-
-    // The matrix in compressed rows, sorted by column (serial: local
-    // indices are global indices). Epetra's own arrays are used when its
-    // storage is contiguous and sorted, as after FillComplete().
-    const Epetra_CrsMatrix &matrix = system_matrix.trilinos_matrix();
-    const int               n      = matrix.NumMyRows();
-    int                    *row_start;
-    int                    *column;
-    double                 *value;
-    if (!(matrix.StorageOptimized() &&
-          matrix.ExtractCrsDataPointers(row_start, column, value) == 0 &&
-          rows_are_sorted(n, row_start, column)))
-      {
-        copy_sorted_rows(matrix, e);
-        row_start = e.row_start.data();
-        column    = e.column.data();
-        value     = e.value.data();
-      }
-    const int nnz = row_start[n];
+    EigenSolvers                     &e    = *eigen;
+    const typename EigenSolvers::Rows rows = e.rows_of(system_matrix.trilinos_matrix());
+    const int                         n    = rows.n;
 
     const Eigen::Map<const Eigen::VectorXd> b(system_rhs.trilinos_vector()[0], n);
     Eigen::Map<Eigen::VectorXd>             x(solution.trilinos_vector()[0], n);
 
-    if (parameters.symmetric_package())
+    if (!parameters.symmetric_package())
       {
-        // Symmetric: the compressed rows are also the compressed columns.
-        const Eigen::Map<const typename EigenSolvers::ColumnMatrix> columns(
-          n, n, nnz, row_start, column, value);
-        const bool supernodal = parameters.direct_solver_package == "Supernodal_LDLT";
-        const auto apply_inverse = [&](const Eigen::VectorXd &r) -> Eigen::VectorXd {
-          if (!supernodal)
-            return e.ldlt.solve(r);
-          Eigen::VectorXd y(r.size());
-          e.supernodal.solve(r.data(), y.data());
-          return y;
-        };
-
-        // A later Picard iteration on the same mesh: the factor of an
-        // earlier matrix (same scaling) preconditions BiCGSTAB, started from
-        // the last solution. Refactorise only if that does not converge.
-        if (reuse_factor && e.factorised)
-          {
-            Eigen::VectorXd y(n);
-            for (int i = 0; i < n; ++i)
-              y[i] = x[i] / (*dof_scaling.trilinos_vector()(0))[i];
-            const unsigned int iterations =
-              preconditioned_bicgstab(columns,
-                                      Eigen::VectorXd(b),
-                                      y,
-                                      apply_inverse,
-                                      parameters.linear_tolerance,
-                                      /*max_iterations=*/20);
-            if (iterations > 0)
-              {
-                x = y;
-                return iterations;
-              }
-          }
-        if (supernodal)
-          {
-            if (!e.pattern_analyzed)
-              {
-                e.supernodal.threads = factorisation_threads();
-                e.supernodal.analyze(n, row_start, column);
-              }
-            try
-              {
-                e.supernodal.factorize(value);
-              }
-            catch (const std::runtime_error &failure)
-              {
-                throw NumericalFailure(std::string("Supernodal LDLT: ") + failure.what());
-              }
-          }
-        else
-          {
-            if (!e.pattern_analyzed)
-              e.ldlt.analyzePattern(columns);
-            e.ldlt.factorize(columns);
-            if (e.ldlt.info() != Eigen::Success)
-              throw NumericalFailure("Eigen LDLT factorisation failed (matrix not "
-                                     "quasi-definite?)");
-          }
-        x            = apply_inverse(b);
-        e.factorised = true;
-
-        // Without pivoting, the factorisation of a badly conditioned
-        // quasi-definite system can lose accuracy: check, and refine.
-        const auto inverse = [&](const double *r, double *dx) {
-          Eigen::Map<Eigen::VectorXd>(dx, n) =
-            apply_inverse(Eigen::Map<const Eigen::VectorXd>(r, n));
-        };
-        const Refinement refinement = refine_solution(n,
-                                                      row_start,
-                                                      column,
-                                                      value,
-                                                      b.data(),
-                                                      x.data(),
-                                                      inverse,
-                                                      parameters.direct_backward_error,
-                                                      parameters.max_refinement_steps);
-        if (refinement.backward_error > parameters.direct_backward_error)
-          {
-            std::ostringstream text;
-            text << parameters.direct_solver_package << ": backward error "
-                 << refinement.backward_error << " after " << refinement.steps
-                 << " refinement steps, above Flow solver/Direct "
-                 << "backward error = " << parameters.direct_backward_error
-                 << " (the system is too badly conditioned for a factorisation without "
-                    "pivoting: use Amesos_Klu or Eigen_SparseLU)";
-            throw NumericalFailure(text.str());
-          }
+        e.solve_unsymmetric(rows, b.data(), x.data());
         e.pattern_analyzed = true;
-        return refinement.steps;
+        return 0;
       }
-    else
+
+    const bool supernodal    = parameters.direct_solver_package == "Supernodal_LDLT";
+    const auto apply_inverse = [&](const Eigen::VectorXd &r) {
+      return e.apply_inverse(r, supernodal);
+    };
+
+    // A later Picard iteration on the same mesh: the factor of an earlier
+    // matrix (same scaling) preconditions BiCGSTAB, started from the last
+    // solution. Refactorise only if that does not converge.
+    if (reuse_factor && e.factorised)
       {
-        const typename EigenSolvers::ColumnMatrix columns =
-          Eigen::Map<const typename EigenSolvers::RowMatrix>(n, n, nnz, row_start, column, value);
-        if (!e.pattern_analyzed)
-          e.lu.analyzePattern(columns);
-        e.lu.factorize(columns);
-        if (e.lu.info() != Eigen::Success)
-          throw NumericalFailure("Eigen SparseLU factorisation failed: " +
-                                 e.lu.lastErrorMessage());
-        x = e.lu.solve(b);
+        const Eigen::Map<const typename EigenSolvers::ColumnMatrix> columns(
+          n, n, rows.row_start[n], rows.row_start, rows.column, rows.value);
+        Eigen::VectorXd y(n);
+        for (int i = 0; i < n; ++i)
+          y[i] = x[i] / (*dof_scaling.trilinos_vector()(0))[i];
+        const unsigned int iterations = preconditioned_bicgstab(columns,
+                                                                Eigen::VectorXd(b),
+                                                                y,
+                                                                apply_inverse,
+                                                                parameters.linear_tolerance,
+                                                                /*max_iterations=*/20);
+        if (iterations > 0)
+          {
+            x = y;
+            return iterations;
+          }
+      }
+
+    e.factorize_symmetric(rows, supernodal);
+    x = apply_inverse(b);
+
+    // Without pivoting, the factorisation of a badly conditioned
+    // quasi-definite system can lose accuracy: check, and refine.
+    const auto inverse = [&](const double *r, double *dx) {
+      Eigen::Map<Eigen::VectorXd>(dx, n) = apply_inverse(Eigen::Map<const Eigen::VectorXd>(r, n));
+    };
+    const Refinement refinement = refine_solution(n,
+                                                  rows.row_start,
+                                                  rows.column,
+                                                  rows.value,
+                                                  b.data(),
+                                                  x.data(),
+                                                  inverse,
+                                                  parameters.direct_backward_error,
+                                                  parameters.max_refinement_steps);
+    if (refinement.backward_error > parameters.direct_backward_error)
+      {
+        std::ostringstream text;
+        text << parameters.direct_solver_package << ": backward error "
+             << refinement.backward_error << " after " << refinement.steps
+             << " refinement steps, above Flow solver/Direct "
+             << "backward error = " << parameters.direct_backward_error
+             << " (the system is too badly conditioned for a factorisation without "
+                "pivoting: use Amesos_Klu or Eigen_SparseLU)";
+        throw NumericalFailure(text.str());
       }
     e.pattern_analyzed = true;
-    return 0;
+    return refinement.steps;
   }
 
 
