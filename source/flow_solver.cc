@@ -1699,7 +1699,7 @@ namespace PFEM
     SparseLDLT                                                                 supernodal;
     Eigen::SparseLU<ColumnMatrix, Eigen::COLAMDOrdering<int>>                  lu;
     bool pattern_analyzed = false;
-    bool factorised       = false; ///< ldlt holds a factor of this mesh
+    bool factorised       = false; ///< an LDLT factor of this mesh is held
 
     /// A matrix in compressed rows, sorted by column (serial: local indices
     /// are global indices).
