@@ -1698,7 +1698,7 @@ namespace PFEM
     Eigen::SimplicialLDLT<ColumnMatrix, Eigen::Lower, Eigen::AMDOrdering<int>> ldlt;
     SparseLDLT                                                                 supernodal;
     Eigen::SparseLU<ColumnMatrix, Eigen::COLAMDOrdering<int>>                  lu;
-    bool pattern_analyzed = false;
+    bool pattern_analyzed = false; ///< the symbolic analysis of this mesh is done
     bool factorised       = false; ///< an LDLT factor of this mesh is held
 
     /// A matrix in compressed rows, sorted by column (serial: local indices
@@ -1740,6 +1740,7 @@ namespace PFEM
             {
               supernodal.threads = factorisation_threads();
               supernodal.analyze(rows.n, rows.row_start, rows.column);
+              pattern_analyzed = true;
             }
           try
             {
@@ -1755,7 +1756,10 @@ namespace PFEM
           const Eigen::Map<const ColumnMatrix> columns(
             rows.n, rows.n, rows.row_start[rows.n], rows.row_start, rows.column, rows.value);
           if (!pattern_analyzed)
-            ldlt.analyzePattern(columns);
+            {
+              ldlt.analyzePattern(columns);
+              pattern_analyzed = true;
+            }
           ldlt.factorize(columns);
           if (ldlt.info() != Eigen::Success)
             throw NumericalFailure("Eigen LDLT factorisation failed (matrix not "
@@ -1782,7 +1786,10 @@ namespace PFEM
       const ColumnMatrix columns = Eigen::Map<const RowMatrix>(
         rows.n, rows.n, rows.row_start[rows.n], rows.row_start, rows.column, rows.value);
       if (!pattern_analyzed)
-        lu.analyzePattern(columns);
+        {
+          lu.analyzePattern(columns);
+          pattern_analyzed = true;
+        }
       lu.factorize(columns);
       if (lu.info() != Eigen::Success)
         throw NumericalFailure("Eigen SparseLU factorisation failed: " + lu.lastErrorMessage());
@@ -1872,7 +1879,6 @@ namespace PFEM
     if (!parameters.symmetric_package())
       {
         e.solve_unsymmetric(rows, b.data(), x.data());
-        e.pattern_analyzed = true;
         return 0;
       }
 
@@ -1932,7 +1938,6 @@ namespace PFEM
                 "pivoting: use Amesos_Klu or Eigen_SparseLU)";
         throw NumericalFailure(text.str());
       }
-    e.pattern_analyzed = true;
     return refinement.steps;
   }
 
