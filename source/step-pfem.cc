@@ -151,6 +151,25 @@ namespace PFEM
   private:
     static constexpr int dim = 2;
 
+    // The time loop's parts, in the order of a step.
+    void
+    start_run();
+    double
+    next_time_step() const;
+    /// Solves the step, cutting dt until it is accepted; counts the cuts.
+    FlowSolveReport
+    solve_step(unsigned int &cuts);
+    void
+    accept_step(const FlowSolveReport &report);
+    bool
+    update_mesh();
+    void
+    write_time_series_row(const FlowSolveReport &report,
+                          const unsigned int     cuts_this_step,
+                          const unsigned int     inserted_this_step,
+                          const unsigned int     removed_this_step,
+                          const bool             remeshed);
+
     void
     remesh(const std::vector<Point<dim>> &triangulated_positions);
     bool
@@ -1307,6 +1326,53 @@ namespace PFEM
   PFEMProblem::run()
   {
     start_time = std::chrono::steady_clock::now();
+    start_run();
+
+    const double       end_time       = parameters.time.end_time;
+    const unsigned int last_step      = parameters.time.max_steps > 0 ?
+                                          parameters.time.max_steps :
+                                          std::numeric_limits<unsigned int>::max();
+    const unsigned int checkpoint_every = parameters.output.checkpoint_interval;
+    while (time < end_time * (1. - 1e-12) && step < last_step)
+      {
+        dt = next_time_step();
+        unsigned int          cuts_this_step = 0;
+        const FlowSolveReport report         = solve_step(cuts_this_step);
+        accept_step(report);
+
+        const bool write_this_step =
+          parameters.output.vtu_interval > 0 &&
+          (step % parameters.output.vtu_interval == 0 || time >= end_time * (1. - 1e-12));
+        if (write_this_step)
+          write_vtu();
+
+        const unsigned int inserted_before = inserted, removed_before = removed;
+        const bool         remeshed        = update_mesh();
+        check_area_change();
+        write_time_series_row(report,
+                              cuts_this_step,
+                              inserted - inserted_before,
+                              removed - removed_before,
+                              remeshed);
+
+        if (parameters.output.print_interval > 0 &&
+            step % parameters.output.print_interval == 0)
+          print_progress(report);
+        if (checkpoint_every > 0 && step % checkpoint_every == 0)
+          save_checkpoint();
+      }
+    if (checkpoint_every > 0)
+      save_checkpoint();
+    return write_final_summary();
+  }
+
+
+  // The particles of a new run come from the scene, those of a continued
+  // run from its checkpoint. Either way the first mesh is made before the
+  // loop, and the initial area is that of a new run's first mesh.
+  void
+  PFEMProblem::start_run()
+  {
     refuse_unknown_checks(parameters.checks, block_fills_tank(parameters.scene, h));
     if (options.restart)
       load_checkpoint();
@@ -1328,110 +1394,120 @@ namespace PFEM
     if (options.restart)
       std::cout << ", continued from step " << step << " at t = " << time << " s";
     std::cout << std::endl;
+  }
 
-    const double       end_time       = parameters.time.end_time;
-    const unsigned int last_step      = parameters.time.max_steps > 0 ?
-                                          parameters.time.max_steps :
-                                          std::numeric_limits<unsigned int>::max();
-    const unsigned int checkpoint_every = parameters.output.checkpoint_interval;
-    while (time < end_time * (1. - 1e-12) && step < last_step)
+
+  // The stable step, no longer than the rest of the run and no more than the
+  // growth factor times the last accepted step (after a cut, the step grows
+  // back gradually).
+  double
+  PFEMProblem::next_time_step() const
+  {
+    double next = std::min(stable_time_step(), parameters.time.end_time - time);
+    if (last_time_step > 0.)
+      next = std::min(next, parameters.time.growth_factor * last_time_step);
+    return next;
+  }
+
+
+  // Solves the step of length dt, halving dt until the nonlinear solve
+  // converges and no element would invert. Before a cut, a mesh that only
+  // moved with the particles is rebuilt at their present positions (no
+  // insertion or removal): the moved mesh may be the cause.
+  FlowSolveReport
+  PFEMProblem::solve_step(unsigned int &cuts)
+  {
+    while (true)
       {
-        dt = std::min(stable_time_step(), end_time - time);
-        if (last_time_step > 0.)
-          dt = std::min(dt, parameters.time.growth_factor * last_time_step);
-
-        FlowSolveReport report;
-        unsigned int    cuts_this_step = 0;
-        while (true)
+        const FlowSolveReport report  = solve_flow(dt);
+        std::string           failure = report.failure;
+        if (report.converged && would_invert(dt))
+          failure = "an element would invert";
+        if (failure.empty())
+          return report;
+        if (mesh_has_moved())
           {
-            report = solve_flow(dt);
-            std::string failure = report.failure;
-            if (report.converged && would_invert(dt))
-              failure = "an element would invert";
-            if (failure.empty())
-              break;
-            // A mesh that moved with the particles may be the cause: rebuild
-            // it at the present positions (no insertion or removal) and retry
-            // before cutting the step.
-            if (mesh_has_moved())
-              {
-                remesh(particles.position);
-                ++remeshes;
-                continue;
-              }
-
-            std::ostringstream message;
-            message << "step " << step + 1 << " at t = " << time << " s, dt = " << dt
-                    << " s: " << failure;
-            end_progress_line();
-            if (parameters.time.on_failure == FailurePolicy::stop ||
-                dt / 2. < parameters.time.min_time_step)
-              throw NumericalFailure(message.str() + "; stopping");
-            std::cout << message.str() << "; cutting the step" << std::endl;
-            dt /= 2.;
-            ++step_cuts;
-            ++cuts_this_step;
-          }
-
-        total_picard += report.nonlinear_iterations;
-        last_time_step = dt;
-        if (rheology->uses_accumulated_strain())
-          accumulate_strain(dt);
-        remember_edge_velocities();
-        move_particles(dt);
-        time += dt;
-        ++step;
-        has_flowed = has_flowed || max_particle_speed() >= parameters.time.rest_speed;
-
-        const bool write_this_step =
-          parameters.output.vtu_interval > 0 &&
-          (step % parameters.output.vtu_interval == 0 || time >= end_time * (1. - 1e-12));
-        if (write_this_step)
-          write_vtu();
-
-        const unsigned int inserted_before = inserted, removed_before = removed;
-        const bool remeshed = remesh_due();
-        if (remeshed)
-          {
-            update_particle_distribution();
             remesh(particles.position);
             ++remeshes;
+            continue;
           }
-        else
-          {
-            TimerOutput::Scope t(timer, "2 triangulation rebuild");
-            move_mesh(particles, mesh);
-          }
-        check_area_change();
 
-        const Deposit deposit = measure_deposit();
-        time_series.write_row({double(step),
-                               time,
-                               dt,
-                               double(particles.size()),
-                               double(mesh.triangulation.n_active_cells()),
-                               area_moved,
-                               mesh.area,
-                               max_particle_speed(),
-                               kinetic_energy(),
-                               double(report.nonlinear_iterations),
-                               double(cuts_this_step),
-                               double(inserted - inserted_before),
-                               double(removed - removed_before),
-                               double(n_isolated_material()),
-                               deposit.runout,
-                               deposit.height_at_wall,
-                               double(remeshed)});
-
-        if (parameters.output.print_interval > 0 &&
-            step % parameters.output.print_interval == 0)
-          print_progress(report);
-        if (checkpoint_every > 0 && step % checkpoint_every == 0)
-          save_checkpoint();
+        std::ostringstream message;
+        message << "step " << step + 1 << " at t = " << time << " s, dt = " << dt
+                << " s: " << failure;
+        end_progress_line();
+        if (parameters.time.on_failure == FailurePolicy::stop ||
+            dt / 2. < parameters.time.min_time_step)
+          throw NumericalFailure(message.str() + "; stopping");
+        std::cout << message.str() << "; cutting the step" << std::endl;
+        dt /= 2.;
+        ++step_cuts;
+        ++cuts;
       }
-    if (checkpoint_every > 0)
-      save_checkpoint();
-    return write_final_summary();
+  }
+
+
+  // The solved step is accepted: the particles move with its velocity (and
+  // a law with dilatancy accumulates their strain first).
+  void
+  PFEMProblem::accept_step(const FlowSolveReport &report)
+  {
+    total_picard += report.nonlinear_iterations;
+    last_time_step = dt;
+    if (rheology->uses_accumulated_strain())
+      accumulate_strain(dt);
+    remember_edge_velocities();
+    move_particles(dt);
+    time += dt;
+    ++step;
+    has_flowed = has_flowed || max_particle_speed() >= parameters.time.rest_speed;
+  }
+
+
+  // The mesh of the next step: repair the particle distribution and remesh
+  // when one is due, else move the mesh with the particles. Returns whether
+  // it remeshed.
+  bool
+  PFEMProblem::update_mesh()
+  {
+    if (remesh_due())
+      {
+        update_particle_distribution();
+        remesh(particles.position);
+        ++remeshes;
+        return true;
+      }
+    TimerOutput::Scope t(timer, "2 triangulation rebuild");
+    move_mesh(particles, mesh);
+    return false;
+  }
+
+
+  void
+  PFEMProblem::write_time_series_row(const FlowSolveReport &report,
+                                     const unsigned int     cuts_this_step,
+                                     const unsigned int     inserted_this_step,
+                                     const unsigned int     removed_this_step,
+                                     const bool             remeshed)
+  {
+    const Deposit deposit = measure_deposit();
+    time_series.write_row({double(step),
+                           time,
+                           dt,
+                           double(particles.size()),
+                           double(mesh.triangulation.n_active_cells()),
+                           area_moved,
+                           mesh.area,
+                           max_particle_speed(),
+                           kinetic_energy(),
+                           double(report.nonlinear_iterations),
+                           double(cuts_this_step),
+                           double(inserted_this_step),
+                           double(removed_this_step),
+                           double(n_isolated_material()),
+                           deposit.runout,
+                           deposit.height_at_wall,
+                           double(remeshed)});
   }
 } // namespace PFEM
 
