@@ -2062,6 +2062,48 @@ namespace PFEM
 
 
   template <int dim>
+  std::string
+  FlowSolver<dim>::assemble_and_solve(const unsigned int k, FlowSolveReport &report)
+  {
+    first_iteration = k == 1;
+    try
+      {
+        const auto scope = timer_scope("3b assembly");
+        assemble_system();
+      }
+    catch (const NumericalFailure &failure)
+      {
+        return failure.what() + std::string(" (Picard iteration ") +
+               std::to_string(k) + ")";
+      }
+    if (!system_is_finite())
+      return "the assembled system contains NaN or infinite values "
+             "(viscosity or data; Picard iteration " +
+             std::to_string(k) + ")";
+    try
+      {
+        const auto scope = timer_scope("3c linear solve");
+        report.linear_iterations += solve_linear_system();
+      }
+    catch (const SolverControl::NoConvergence &failure)
+      {
+        return "linear solver did not converge in " +
+               std::to_string(failure.last_step) + " iterations (residual " +
+               std::to_string(failure.last_residual) + ")";
+      }
+    catch (const std::exception &failure)
+      {
+        return "linear solve failed: " + describe(failure);
+      }
+    if (!std::isfinite(solution.l2_norm()))
+      return "the solution contains NaN or infinite values (Picard iteration " +
+             std::to_string(k) + ")";
+    return "";
+  }
+
+
+
+  template <int dim>
   FlowSolveReport
   FlowSolver<dim>::solve()
   {
@@ -2077,52 +2119,9 @@ namespace PFEM
     for (unsigned int k = 1; k <= max_iterations; ++k)
       {
         report.nonlinear_iterations = k;
-        first_iteration             = k == 1;
-        try
-          {
-            const auto scope = timer_scope("3b assembly");
-            assemble_system();
-          }
-        catch (const NumericalFailure &failure)
-          {
-            report.failure = failure.what() +
-                             std::string(" (Picard iteration ") +
-                             std::to_string(k) + ")";
-            return report;
-          }
-        if (!system_is_finite())
-          {
-            report.failure = "the assembled system contains NaN or infinite "
-                             "values (viscosity or data; Picard iteration " +
-                             std::to_string(k) + ")";
-            return report;
-          }
-        try
-          {
-            const auto scope = timer_scope("3c linear solve");
-            report.linear_iterations += solve_linear_system();
-          }
-        catch (const SolverControl::NoConvergence &failure)
-          {
-            report.failure = "linear solver did not converge in " +
-                             std::to_string(failure.last_step) +
-                             " iterations (residual " +
-                             std::to_string(failure.last_residual) + ")";
-            return report;
-          }
-        catch (const std::exception &failure)
-          {
-            report.failure = "linear solve failed: " + describe(failure);
-            return report;
-          }
-
-        if (!std::isfinite(solution.l2_norm()))
-          {
-            report.failure = "the solution contains NaN or infinite values "
-                             "(Picard iteration " +
-                             std::to_string(k) + ")";
-            return report;
-          }
+        report.failure              = assemble_and_solve(k, report);
+        if (!report.failure.empty())
+          return report;
 
         old_values     = current_values;
         current_values = solution;

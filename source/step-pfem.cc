@@ -204,6 +204,12 @@ namespace PFEM
     void
     update_particle_distribution();
     void
+    merge_close_particles(std::vector<bool> &remove);
+    void
+    insert_at_large_triangles(const std::vector<bool> &remove);
+    void
+    remove_cleared_door(std::vector<bool> &remove) const;
+    void
     refuse_changed_scene() const;
     double
     seconds_since_start() const;
@@ -671,11 +677,32 @@ namespace PFEM
   PFEMProblem::update_particle_distribution()
   {
     TimerOutput::Scope t(timer, "4b particle insertion/removal");
-    const double       r_remove = parameters.remeshing.removal_distance * h;
-    const double       r_insert = parameters.remeshing.insertion_radius * h;
-    const unsigned int n_old    = particles.size();
+    const unsigned int n_old = particles.size();
     std::vector<bool>  remove(n_old, false);
+    merge_close_particles(remove);
+    insert_at_large_triangles(remove);
+    if (parameters.scene.door_speed > 0.)
+      remove_cleared_door(remove);
 
+    remove.resize(particles.size(), false);
+    particles.remove(remove);
+    if (particles.size() > parameters.remeshing.max_particles)
+      {
+        std::ostringstream message;
+        message << "step " << step << " at t = " << time << " s: particle insertion gave "
+                << particles.size() << " particles, more than Remeshing/Maximum particles = "
+                << parameters.remeshing.max_particles << "; stopping";
+        throw NumericalFailure(message.str());
+      }
+  }
+
+
+  // The second particle of a close pair is marked in `remove`; the first
+  // takes the pair's mean state. A particle takes part in one merge only.
+  void
+  PFEMProblem::merge_close_particles(std::vector<bool> &remove)
+  {
+    const double r_remove = parameters.remeshing.removal_distance * h;
     for (const auto &t : alpha_shape.triangles)
       for (unsigned int e = 0; e < 3; ++e)
         {
@@ -696,7 +723,16 @@ namespace PFEM
               ++removed;
             }
         }
+  }
 
+
+  // New particles are appended after the old ones; triangles with a vertex
+  // marked for removal get none.
+  void
+  PFEMProblem::insert_at_large_triangles(const std::vector<bool> &remove)
+  {
+    const double r_remove = parameters.remeshing.removal_distance * h;
+    const double r_insert = parameters.remeshing.insertion_radius * h;
     for (const auto &t : alpha_shape.triangles)
       {
         if (remove[t[0]] || remove[t[1]] || remove[t[2]])
@@ -722,31 +758,25 @@ namespace PFEM
         particles.add(centroid, ParticleKind::material, v, p, strain);
         ++inserted;
       }
+  }
 
-    // A lifted door is removed once its lowest particle clears the material.
-    if (parameters.scene.door_speed > 0.)
-      {
-        double material_top = 0., door_bottom = std::numeric_limits<double>::max();
-        for (unsigned int i = 0; i < n_old; ++i)
-          if (particles.is_moving_wall(i))
-            door_bottom = std::min(door_bottom, particles.position[i][1]);
-          else if (!particles.is_wall(i))
-            material_top = std::max(material_top, particles.position[i][1]);
-        if (door_bottom > material_top + h) // also false if there is no door left
-          for (unsigned int i = 0; i < n_old; ++i)
-            remove[i] = remove[i] || particles.is_moving_wall(i);
-      }
 
-    remove.resize(particles.size(), false);
-    particles.remove(remove);
-    if (particles.size() > parameters.remeshing.max_particles)
-      {
-        std::ostringstream message;
-        message << "step " << step << " at t = " << time << " s: particle insertion gave "
-                << particles.size() << " particles, more than Remeshing/Maximum particles = "
-                << parameters.remeshing.max_particles << "; stopping";
-        throw NumericalFailure(message.str());
-      }
+  // A lifted door is removed once its lowest particle clears the material
+  // by h. Only the particles before this step's insertions are looked at
+  // (`remove` has one entry for each).
+  void
+  PFEMProblem::remove_cleared_door(std::vector<bool> &remove) const
+  {
+    const unsigned int n_old       = remove.size();
+    double             material_top = 0., door_bottom = std::numeric_limits<double>::max();
+    for (unsigned int i = 0; i < n_old; ++i)
+      if (particles.is_moving_wall(i))
+        door_bottom = std::min(door_bottom, particles.position[i][1]);
+      else if (!particles.is_wall(i))
+        material_top = std::max(material_top, particles.position[i][1]);
+    if (door_bottom > material_top + h) // also false if there is no door left
+      for (unsigned int i = 0; i < n_old; ++i)
+        remove[i] = remove[i] || particles.is_moving_wall(i);
   }
 
 

@@ -239,6 +239,11 @@ namespace PFEM
     unsigned int
     solve_linear_system();
 
+    /// Picard iteration k: assembly and linear solve, their linear
+    /// iterations added to the report. Returns why it failed, or "".
+    std::string
+    assemble_and_solve(const unsigned int k, FlowSolveReport &report);
+
     /// Viscosity (and, if wanted, effective strain rate) at the quadrature
     /// points of the cell cell_values is on, from its local solution values.
     void
