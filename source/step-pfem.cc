@@ -1544,68 +1544,98 @@ namespace PFEM
 
 // @sect3{The main function}
 //
-// Bad input and numerical failure end the run with one line on stderr and a
-// non-zero exit code; nothing else is caught here.
+// The command line names the scene, optional further parameter files and
+// overrides. Bad input and numerical failure end the run with one line on
+// stderr and a non-zero exit code; nothing else is caught here.
+namespace
+{
+  const char *const usage =
+    "usage: step-pfem scene.prm [preset.prm]... [--set \"Section/Entry=value\"]... "
+    "[--overwrite] [--restart] [--quiet]";
+
+  void
+  print_help()
+  {
+    std::cout << usage << "\n       step-pfem --print-parameters | --describe-parameters"
+              << "\n\nRuns the PFEM scene described by the parameter file "
+              << "(see prm/ for examples and doc/intro.md for the method).\n"
+              << "--print-parameters writes a parameter file with every entry, its "
+              << "default and documentation; --describe-parameters gives the allowed "
+              << "values (both in doc/parameters.md).\n"
+              << "Further parameter files (such as prm/presets/fast.prm) override "
+              << "the entries they set, in order.\n"
+              << "--set overrides one entry (repeatable); --overwrite replaces the "
+              << "results of an earlier run in the output directory; --restart "
+              << "continues the run from the checkpoint there; --quiet prints no "
+              << "progress (progress lines go to stderr).\n"
+              << "Exit codes: 0 success, 1 bad input, 2 bad command line, "
+              << "3 numerical failure, 4 a check of Checks/Bounds failed." << std::endl;
+  }
+
+
+  void
+  print_parameters(const bool as_parameter_file)
+  {
+    dealii::ParameterHandler prm;
+    PFEM::Parameters::declare(prm);
+    prm.print_parameters(std::cout,
+                         as_parameter_file ? dealii::ParameterHandler::PRM :
+                                             dealii::ParameterHandler::Description);
+  }
+
+
+  // The parameter files (the scene first), the --set overrides and the
+  // options of a run; false if the command line is malformed.
+  bool
+  parse_command_line(const int                 argc,
+                     char                    **argv,
+                     std::vector<std::string> &files,
+                     std::vector<std::string> &overrides,
+                     PFEM::RunOptions         &options)
+  {
+    if (argc < 2 || argv[1][0] == '-')
+      return false;
+    files.emplace_back(argv[1]);
+    for (int i = 2; i < argc; ++i)
+      {
+        const std::string argument = argv[i];
+        if (!argument.empty() && argument[0] != '-')
+          files.push_back(argument);
+        else if (argument == "--set" && i + 1 < argc)
+          overrides.emplace_back(argv[++i]);
+        else if (argument == "--overwrite")
+          overrides.emplace_back("Output/Overwrite=true");
+        else if (argument == "--restart")
+          options.restart = true;
+        else if (argument == "--quiet")
+          options.quiet = true;
+        else
+          return false;
+      }
+    return true;
+  }
+} // namespace
+
+
 int
 main(int argc, char **argv)
 {
   dealii::Utilities::MPI::MPI_InitFinalize mpi(argc, argv, 1);
-  const std::string usage =
-    "usage: step-pfem scene.prm [preset.prm]... [--set \"Section/Entry=value\"]... "
-    "[--overwrite] [--restart] [--quiet]";
-  if (argc == 2 && (std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h"))
+  const std::string first = argc >= 2 ? argv[1] : "";
+  if (argc == 2 && (first == "--help" || first == "-h"))
     {
-      std::cout << usage << "\n       step-pfem --print-parameters | --describe-parameters"
-                << "\n\nRuns the PFEM scene described by the parameter file "
-                << "(see prm/ for examples and doc/intro.md for the method).\n"
-                << "--print-parameters writes a parameter file with every entry, its "
-                << "default and documentation; --describe-parameters gives the allowed "
-                << "values (both in doc/parameters.md).\n"
-                << "Further parameter files (such as prm/presets/fast.prm) override "
-                << "the entries they set, in order.\n"
-                << "--set overrides one entry (repeatable); --overwrite replaces the "
-                << "results of an earlier run in the output directory; --restart "
-                << "continues the run from the checkpoint there; --quiet prints no "
-                << "progress (progress lines go to stderr).\n"
-                << "Exit codes: 0 success, 1 bad input, 2 bad command line, "
-                << "3 numerical failure, 4 a check of Checks/Bounds failed." << std::endl;
+      print_help();
       return 0;
     }
-  if (argc == 2 && (std::string(argv[1]) == "--print-parameters" ||
-                    std::string(argv[1]) == "--describe-parameters"))
+  if (argc == 2 && (first == "--print-parameters" || first == "--describe-parameters"))
     {
-      dealii::ParameterHandler prm;
-      PFEM::Parameters::declare(prm);
-      prm.print_parameters(std::cout,
-                           std::string(argv[1]) == "--print-parameters" ?
-                             dealii::ParameterHandler::PRM :
-                             dealii::ParameterHandler::Description);
+      print_parameters(first == "--print-parameters");
       return 0;
     }
-  // step-pfem scene.prm [preset.prm]... [--set "Section/Entry=value"]...
-  //           [--overwrite] [--restart] [--quiet]
+
   std::vector<std::string> files, overrides;
   PFEM::RunOptions         options;
-  bool                     well_formed = argc >= 2 && argv[1][0] != '-';
-  if (well_formed)
-    files.emplace_back(argv[1]);
-  for (int i = 2; well_formed && i < argc; ++i)
-    {
-      const std::string argument = argv[i];
-      if (!argument.empty() && argument[0] != '-')
-        files.push_back(argument);
-      else if (argument == "--set" && i + 1 < argc)
-        overrides.emplace_back(argv[++i]);
-      else if (argument == "--overwrite")
-        overrides.emplace_back("Output/Overwrite=true");
-      else if (argument == "--restart")
-        options.restart = true;
-      else if (argument == "--quiet")
-        options.quiet = true;
-      else
-        well_formed = false;
-    }
-  if (!well_formed)
+  if (!parse_command_line(argc, argv, files, overrides, options))
     {
       std::cerr << usage << std::endl;
       return 2;
