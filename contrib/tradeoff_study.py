@@ -147,7 +147,9 @@ def observed_orders(table, run_dirs, knob_names, varied):
     lines = []
     for knob in ("h", "dt_max"):
         for fixed, runs in halving_sequences(table, run_dirs, knob, knob_names):
-            l_inf = [float(row["l_inf_mm"]) for row, _ in runs]
+            # From summary.csv, not from the table's 0.1 mm: rounding would
+            # distort the orders of differences of a few tenths of a mm.
+            l_inf = [1e3 * validate_columns.read_summary(run)["l_inf_m"] for _, run in runs]
             l_steps = [abs(a - b) for a, b in zip(l_inf, l_inf[1:])]
             surface_steps = [1e3 * mesh_study.surface_difference(a, b)
                              for (_, a), (_, b) in zip(runs, runs[1:])]
@@ -162,7 +164,7 @@ def observed_orders(table, run_dirs, knob_names, varied):
         return []
     return ["", "## Observed orders", "",
             "Each sequence halves h or dt_max with the other knobs fixed. Orders are "
-            "log2 of the ratio of successive differences, from l_inf and from the RMS "
+            "log2 of the ratio of successive differences, from l_inf (unrounded) and from the RMS "
             "difference between the deposit surfaces of successive runs; an order means "
             "something only where the differences shrink steadily.", "",
             "| knob | fixed | values | l_inf [mm] | l_inf orders | surface differences "
