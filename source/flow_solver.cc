@@ -1729,8 +1729,29 @@ namespace PFEM
       return rows;
     }
 
-    /// LDLT of a symmetric matrix (its compressed rows are its compressed
-    /// columns), analysing the pattern first on a new mesh.
+    /// A symmetric matrix's compressed rows, read as its compressed columns.
+    static Eigen::Map<const ColumnMatrix>
+    symmetric_columns(const Rows &rows)
+    {
+      return {rows.n, rows.n, rows.row_start[rows.n], rows.row_start, rows.column, rows.value};
+    }
+
+    /// Factorises with one of Eigen's sparse solvers, analysing the pattern
+    /// first on a new mesh; false if the factorisation failed.
+    template <typename Solver, typename Matrix>
+    bool
+    factorize_with(Solver &solver, const Matrix &matrix)
+    {
+      if (!pattern_analyzed)
+        {
+          solver.analyzePattern(matrix);
+          pattern_analyzed = true;
+        }
+      solver.factorize(matrix);
+      return solver.info() == Eigen::Success;
+    }
+
+    /// LDLT of a symmetric matrix, analysing the pattern first on a new mesh.
     void
     factorize_symmetric(const Rows &rows, const bool use_supernodal)
     {
@@ -1751,20 +1772,9 @@ namespace PFEM
               throw NumericalFailure(std::string("Supernodal LDLT: ") + failure.what());
             }
         }
-      else
-        {
-          const Eigen::Map<const ColumnMatrix> columns(
-            rows.n, rows.n, rows.row_start[rows.n], rows.row_start, rows.column, rows.value);
-          if (!pattern_analyzed)
-            {
-              ldlt.analyzePattern(columns);
-              pattern_analyzed = true;
-            }
-          ldlt.factorize(columns);
-          if (ldlt.info() != Eigen::Success)
-            throw NumericalFailure("Eigen LDLT factorisation failed (matrix not "
-                                   "quasi-definite?)");
-        }
+      else if (!factorize_with(ldlt, symmetric_columns(rows)))
+        throw NumericalFailure("Eigen LDLT factorisation failed (matrix not "
+                               "quasi-definite?)");
       factorised = true;
     }
 
@@ -1785,13 +1795,7 @@ namespace PFEM
     {
       const ColumnMatrix columns = Eigen::Map<const RowMatrix>(
         rows.n, rows.n, rows.row_start[rows.n], rows.row_start, rows.column, rows.value);
-      if (!pattern_analyzed)
-        {
-          lu.analyzePattern(columns);
-          pattern_analyzed = true;
-        }
-      lu.factorize(columns);
-      if (lu.info() != Eigen::Success)
+      if (!factorize_with(lu, columns))
         throw NumericalFailure("Eigen SparseLU factorisation failed: " + lu.lastErrorMessage());
       const Eigen::Map<const Eigen::VectorXd> rhs(b, rows.n);
       Eigen::Map<Eigen::VectorXd>(x, rows.n) = lu.solve(rhs);
@@ -1892,8 +1896,7 @@ namespace PFEM
     // solution. Refactorise only if that does not converge.
     if (reuse_factor && e.factorised)
       {
-        const Eigen::Map<const typename EigenSolvers::ColumnMatrix> columns(
-          n, n, rows.row_start[n], rows.row_start, rows.column, rows.value);
+        const auto      columns = EigenSolvers::symmetric_columns(rows);
         Eigen::VectorXd y(n);
         for (int i = 0; i < n; ++i)
           y[i] = x[i] / (*dof_scaling.trilinos_vector()(0))[i];
