@@ -20,17 +20,28 @@ measurement where the shared data has one.
 
 Usage: contrib/perturbation_study.py [--set Section/Entry=value]... [--preset FILE.prm]...
                                      [--label L] [--compare LABEL] [--jobs N]
-                                     [--build DIR] [--out DIR]
-                                     [--output FILE.md] [--collect-only] SCENE.prm...
+                                     [--build DIR] [--out DIR] [--runs NAME,...]
+                                     [--base-run PATTERN]
+                                     [--output FILE.md] [--note TEXT] [--collect-only]
+                                     SCENE.prm...
+--runs picks some of the perturbations (gravity+1e-7, gravity-1e-7,
+dt_max-1e-5; all by default).
+--base-run PATTERN takes each scene's base run from an existing run
+directory instead of running it ({scene} in PATTERN is the scene's name),
+for example a point of a trade-off study:
+  --base-run 'output/tradeoff_study/{scene}/POINT/{scene}'
+The perturbed runs then read that run's parameters.prm (copied to
+<out>/<label>/<scene>.prm), with the --set entries and the presets on top.
 --compare LABEL adds, per scene, the means of l_inf and h_inf against those of
 the runs under <out>/LABEL/ (for example a preset against the reference
 preset), and the range of the differences between single runs.
-The base runs go first (all scenes in parallel); the perturbed values are read
+Otherwise the base runs go first (all scenes in parallel); the perturbed values are read
 from the parameters.prm each base run writes. Runs whose summary.csv exists
 in <out>/<label>/<run>/<scene>/ are not repeated.
 """
 import argparse
 import os
+import shutil
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -46,6 +57,9 @@ DT_MAX = ("Maximum time step", "Time stepping/Maximum time step")
 PERTURBATIONS = [("gravity+1e-7", GRAVITY, lambda g: g + 1e-7),
                  ("gravity-1e-7", GRAVITY, lambda g: g - 1e-7),
                  ("dt_max-1e-5", DT_MAX, lambda dt: dt * (1 - 1e-5))]
+DESCRIPTIONS = {"gravity+1e-7": "gravity 1e-7 m/s^2 higher",
+                "gravity-1e-7": "gravity 1e-7 m/s^2 lower",
+                "dt_max-1e-5": "Delta t_max 1e-5 relative shorter"}
 COLUMNS = ["scene", "run", "l_inf_mm", "h_inf_mm", "l_inf_vs_base", "h_inf_vs_base",
            "surface_vs_base_mm", "nonlinear_iterations", "steps", "wall_time_s", "outcome"]
 
@@ -61,6 +75,35 @@ def used_value(run_dir, entry):
     if value is None:
         sys.exit("perturbation_study: no '%s' in %s/parameters.prm" % (entry[0], run_dir))
     return value
+
+
+def chosen_perturbations(names):
+    """The PERTURBATIONS named in a comma-separated list, in their order."""
+    wanted = [n.strip() for n in names.split(",") if n.strip()]
+    known = [p[0] for p in PERTURBATIONS]
+    for name in wanted:
+        if name not in known:
+            sys.exit("perturbation_study: --runs: unknown perturbation '%s' (allowed: %s)"
+                     % (name, ", ".join(known)))
+    if not wanted:
+        sys.exit("perturbation_study: --runs: give at least one of " + ", ".join(known))
+    return [p for p in PERTURBATIONS if p[0] in wanted]
+
+
+def check_base_run(directory):
+    """A base run given by --base-run must have finished."""
+    for name in ("summary.csv", "parameters.prm"):
+        if not os.path.exists(os.path.join(directory, name)):
+            sys.exit("perturbation_study: --base-run: no %s in %s" % (name, directory))
+
+
+def copied_parameters(directory, label_dir, scene):
+    """Copy a base run's parameters.prm to <label_dir>/<scene>.prm, the input
+    of the perturbed runs (named after the scene, so are their directories)."""
+    os.makedirs(label_dir, exist_ok=True)
+    target = os.path.join(label_dir, name_of(scene) + ".prm")
+    shutil.copyfile(os.path.join(directory, "parameters.prm"), target)
+    return target
 
 
 def scene_rows(scene, runs):
@@ -148,27 +191,38 @@ def main():
                         help="also compare the means with the runs of LABEL in --out")
     parser.add_argument("--collect-only", action="store_true",
                         help="tabulate the runs that exist, run nothing")
+    parser.add_argument("--runs", default=",".join(p[0] for p in PERTURBATIONS),
+                        help="the perturbations to run, comma separated")
+    parser.add_argument("--note", action="append", default=[],
+                        help="a paragraph to end the document with (how runs were made)")
+    parser.add_argument("--base-run", metavar="PATTERN",
+                        help="take the base runs from these directories ({scene}: its name)")
     args = parser.parse_args()
     scenes = [os.path.abspath(s) for s in args.scenes]
     presets = [os.path.abspath(p) for p in args.preset]
+    perturbations = chosen_perturbations(args.runs)
 
-    def tasks(run, extra):
-        return [(s, os.path.join(args.label, run), args.overrides + extra(s), presets)
-                for s in scenes]
+    if args.base_run:
+        base_dirs = {s: os.path.abspath(args.base_run.format(scene=name_of(s))) for s in scenes}
+        for s in scenes:
+            check_base_run(base_dirs[s])
+        base = [{"outcome": "ok"} for s in scenes]
+        inputs = {s: copied_parameters(base_dirs[s], os.path.join(args.out, args.label), s)
+                  for s in scenes}
+    else:
+        base = validate_columns.run_many(
+            [(s, os.path.join(args.label, "base"), args.overrides, presets) for s in scenes],
+            args.jobs, args.build, args.out, collect_only=args.collect_only)
+        base_dirs = {s: os.path.abspath(os.path.join(args.out, args.label, "base", name_of(s)))
+                     for s in scenes}
+        inputs = {s: s for s, r in zip(scenes, base) if r["outcome"] == "ok"}
 
-    base = validate_columns.run_many(tasks("base", lambda s: []), args.jobs, args.build,
-                                     args.out, collect_only=args.collect_only)
-
-    def base_dir(scene):
-        return os.path.abspath(os.path.join(args.out, args.label, "base", name_of(scene)))
-
-    finished = [s for s, r in zip(scenes, base) if r["outcome"] == "ok"]
     perturbed = []
-    for run, entry, change in PERTURBATIONS:
-        perturbed += [(s, os.path.join(args.label, run),
+    for run, entry, change in perturbations:
+        perturbed += [(inputs[s], os.path.join(args.label, run),
                        args.overrides + ["%s=%.12g" % (entry[1],
-                                                       change(used_value(base_dir(s), entry)))],
-                       presets) for s in finished]
+                                                       change(used_value(base_dirs[s], entry)))],
+                       presets) for s in scenes if s in inputs]
     rows = validate_columns.run_many(perturbed, args.jobs, args.build, args.out,
                                      collect_only=args.collect_only)
 
@@ -180,11 +234,11 @@ def main():
 
     table, lines, comparisons = [], [], []
     for scene, base_row in zip(scenes, base):
-        base_task = (scene, os.path.join(args.label, "base"))
-        runs = [("base", base_row["outcome"], summary(base_task, base_row),
-                 run_dir(base_task))] + [
+        base_summary = (validate_columns.read_summary(base_dirs[scene])
+                        if base_row["outcome"] == "ok" else {})
+        runs = [("base", base_row["outcome"], base_summary, base_dirs[scene])] + [
             (os.path.basename(task[1]), row["outcome"], summary(task, row), run_dir(task))
-            for task, row in zip(perturbed, rows) if task[0] == scene]
+            for task, row in zip(perturbed, rows) if name_of(task[0]) == name_of(scene)]
         table += scene_rows(scene, runs)
         lines.append(spread_line(scene, runs))
         if args.compare:
@@ -196,20 +250,27 @@ def main():
                        ["--set '%s'" % o for o in args.overrides] +
                        ["--preset " + os.path.relpath(p, ROOT) for p in presets] +
                        ["--label " + args.label] +
+                       (["--runs " + args.runs] if len(perturbations) < len(PERTURBATIONS)
+                        else []) +
+                       (["--base-run '%s'" % os.path.relpath(args.base_run, ROOT)]
+                        if args.base_run else []) +
                        (["--compare " + args.compare] if args.compare else []) +
                        ["--jobs %d" % args.jobs,
                         "--build " + args.build, "--out " + args.out] +
                        [os.path.relpath(s, ROOT) for s in scenes])
     document = ["# Round-off perturbations of the deposit", "",
                 "Written by `%s`, one thread per run (%s)." % (command, machine()), "",
-                "Runs: base (as given), gravity 1e-7 m/s^2 higher and lower, "
-                "Delta t_max 1e-5 relative shorter.", "",
+                "Runs: base (%s), %s." % (
+                    "the run in --base-run" if args.base_run else "as given",
+                    ", ".join(DESCRIPTIONS[p[0]] for p in perturbations)), "",
                 "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     document += ["| " + " | ".join(str(r[c]) for c in COLUMNS) + " |" for r in table]
     document += ["", "Range over the runs (spread = (max - min) / mean):", ""] + lines
     if comparisons:
         document += ["", "Means over the runs against those of %s (and the differences "
                      "of every pair of single runs):" % args.compare, ""] + comparisons
+    for note in args.note:
+        document += ["", note]
     lines += comparisons
     validate_columns.write_document(document, args.output)
     validate_columns.write_csv(table, os.path.splitext(args.output)[0] + ".csv", COLUMNS)
