@@ -134,14 +134,13 @@ namespace PFEM
         }
       return bounds;
     }
-  } // namespace
 
 
-  void
-  Parameters::declare(ParameterHandler &prm)
-  {
-    prm.enter_subsection("Scene");
+    /// Scene: which initial particles, the tank, the end time, the measures.
+    void
+    declare_scene(ParameterHandler &prm)
     {
+      prm.enter_subsection("Scene");
       prm.declare_entry("Type",
                         "tank",
                         Patterns::Selection("tank"),
@@ -187,31 +186,14 @@ namespace PFEM
                         "The runout l_inf_m is the front of the main body "
                         "where the deposit is at least this thick [m] (0: "
                         "the rightmost particle of the main body).");
+      prm.leave_subsection();
     }
-    prm.leave_subsection();
 
-    prm.enter_subsection("Material");
+
+    /// The constants of each constitutive law, one subsection per law.
+    void
+    declare_law_constants(ParameterHandler &prm)
     {
-      prm.declare_entry("Density",
-                        "1000",
-                        Patterns::Double(0.),
-                        "Density rho [kg/m^3].");
-      prm.declare_entry("Bulk modulus",
-                        "2.2e9",
-                        Patterns::Double(0.),
-                        "Bulk modulus kappa of the quasi-incompressible mass "
-                        "balance [Pa].");
-      prm.declare_entry("Gravity",
-                        "9.81",
-                        Patterns::Double(0.),
-                        "Magnitude of the gravitational acceleration, "
-                        "pointing in -y [m/s^2].");
-      prm.declare_entry("Rheology",
-                        "newtonian",
-                        Patterns::Selection("newtonian|flow formulation|"
-                                            "strain-rate dependent|mu(I)|bingham"),
-                        "Constitutive law; its constants are in the "
-                        "subsection of the same name.");
       prm.enter_subsection("Newtonian");
       prm.declare_entry("Viscosity",
                         "1e-3",
@@ -266,7 +248,13 @@ namespace PFEM
       prm.declare_entry("Yield stress", "10", Patterns::Double(0.),
                         "tau_y [Pa].");
       prm.leave_subsection();
+    }
 
+
+    /// How the visco-plastic laws regularise eps_dot -> 0.
+    void
+    declare_regularisation(ParameterHandler &prm)
+    {
       prm.enter_subsection("Viscosity regularisation");
       prm.declare_entry("Type", "minimum strain rate",
                         Patterns::Selection(
@@ -287,10 +275,44 @@ namespace PFEM
                         "m of 'Papanastasiou' [s].");
       prm.leave_subsection();
     }
-    prm.leave_subsection();
 
-    prm.enter_subsection("Remeshing");
+
+    /// Material: density, bulk modulus, gravity and the law.
+    void
+    declare_material(ParameterHandler &prm)
     {
+      prm.enter_subsection("Material");
+      prm.declare_entry("Density",
+                        "1000",
+                        Patterns::Double(0.),
+                        "Density rho [kg/m^3].");
+      prm.declare_entry("Bulk modulus",
+                        "2.2e9",
+                        Patterns::Double(0.),
+                        "Bulk modulus kappa of the quasi-incompressible mass "
+                        "balance [Pa].");
+      prm.declare_entry("Gravity",
+                        "9.81",
+                        Patterns::Double(0.),
+                        "Magnitude of the gravitational acceleration, "
+                        "pointing in -y [m/s^2].");
+      prm.declare_entry("Rheology",
+                        "newtonian",
+                        Patterns::Selection("newtonian|flow formulation|"
+                                            "strain-rate dependent|mu(I)|bingham"),
+                        "Constitutive law; its constants are in the "
+                        "subsection of the same name.");
+      declare_law_constants(prm);
+      declare_regularisation(prm);
+      prm.leave_subsection();
+    }
+
+
+    /// Remeshing: spacing, alpha shape, particle insertion and removal.
+    void
+    declare_remeshing(ParameterHandler &prm)
+    {
+      prm.enter_subsection("Remeshing");
       prm.declare_entry("Particle spacing",
                         "2.38125e-3",
                         Patterns::Double(0.),
@@ -366,11 +388,15 @@ namespace PFEM
                         "factorisation. 0: remesh every step, as the "
                         "publication does. Trades accuracy for speed: see "
                         "doc/results.md.");
+      prm.leave_subsection();
     }
-    prm.leave_subsection();
 
-    prm.enter_subsection("Time stepping");
+
+    /// Time stepping: step bounds, the Courant number, step cuts.
+    void
+    declare_time_stepping(ParameterHandler &prm)
     {
+      prm.enter_subsection("Time stepping");
       prm.declare_entry("End time",
                         "0.15",
                         Patterns::Double(0.),
@@ -420,10 +446,13 @@ namespace PFEM
                         "What to do when the nonlinear solve fails or an "
                         "element would invert: halve the step and retry, or "
                         "stop the run with a message.");
+      prm.leave_subsection();
     }
-    prm.leave_subsection();
 
-    prm.enter_subsection("Flow solver");
+
+    /// Flow solver: the elements and their stabilisation.
+    void
+    declare_discretisation(ParameterHandler &prm)
     {
       prm.declare_entry("Discretisation",
                         "P1-P1 PSPG",
@@ -477,6 +506,13 @@ namespace PFEM
                         "viscous block to that copy (the same system up to "
                         "round-off, faster). false: every iteration assembles "
                         "every term.");
+    }
+
+
+    /// Flow solver: the iteration on the viscosity.
+    void
+    declare_nonlinear_solver(ParameterHandler &prm)
+    {
       prm.declare_entry("Nonlinear tolerance",
                         "1e-4",
                         Patterns::Double(0.),
@@ -522,6 +558,13 @@ namespace PFEM
                         Patterns::Integer(1, 50),
                         "Number of previous iterates Anderson acceleration "
                         "combines.");
+    }
+
+
+    /// Flow solver: the linear solver of each iteration.
+    void
+    declare_linear_solver(ParameterHandler &prm)
+    {
       prm.declare_entry("Linear solver",
                         "direct",
                         Patterns::Selection("direct|iterative|block AMG"),
@@ -600,10 +643,25 @@ namespace PFEM
                         Patterns::Integer(0, 10),
                         "Fill level of the ILU preconditioner.");
     }
-    prm.leave_subsection();
 
-    prm.enter_subsection("Checks");
+
+    /// Flow solver: discretisation, nonlinear and linear solvers.
+    void
+    declare_flow_solver(ParameterHandler &prm)
     {
+      prm.enter_subsection("Flow solver");
+      declare_discretisation(prm);
+      declare_nonlinear_solver(prm);
+      declare_linear_solver(prm);
+      prm.leave_subsection();
+    }
+
+
+    /// Checks: bounds on the summary values, the largest area change.
+    void
+    declare_checks(ParameterHandler &prm)
+    {
+      prm.enter_subsection("Checks");
       prm.declare_entry("Bounds",
                         "",
                         Patterns::Anything(),
@@ -621,11 +679,15 @@ namespace PFEM
                         "the alpha shape spans empty space, or it collapsed. "
                         "The largest change of a stable run measured so far "
                         "is 9.5% (doc/extreme_cases.md). 0: no check.");
+      prm.leave_subsection();
     }
-    prm.leave_subsection();
 
-    prm.enter_subsection("Output");
+
+    /// Output: directory, intervals, timing.
+    void
+    declare_output(ParameterHandler &prm)
     {
+      prm.enter_subsection("Output");
       prm.declare_entry("Directory",
                         "output",
                         Patterns::DirectoryName(),
@@ -660,251 +722,365 @@ namespace PFEM
                         "Measure the wall time of each phase and write "
                         "timing.csv (for benchmarks; keep off in tests). A run "
                         "continued with --restart times only its own part.");
+      prm.leave_subsection();
     }
-    prm.leave_subsection();
+
+
+    /// The entries of section Scene.
+    Parameters::Scene
+    parse_scene(ParameterHandler &prm)
+    {
+      Parameters::Scene scene;
+      prm.enter_subsection("Scene");
+      scene.type         = prm.get("Type");
+      scene.block_width  = prm.get_double("Block width");
+      scene.block_height = prm.get_double("Block height");
+      scene.tank_width   = prm.get_double("Tank width");
+      scene.tank_height  = prm.get_double("Tank height");
+      scene.wall_layers  = prm.get_integer("Wall layers");
+      scene.normalised_end_time = prm.get_double("Normalised end time");
+      scene.door_speed          = prm.get_double("Door speed");
+      scene.deposit_thickness   = prm.get_double("Deposit thickness");
+      prm.leave_subsection();
+      return scene;
+    }
+
+
+    /// The entries of section Material and its subsections.
+    Parameters::Material
+    parse_material(ParameterHandler &prm)
+    {
+      Parameters::Material material;
+      prm.enter_subsection("Material");
+      material.density      = prm.get_double("Density");
+      material.bulk_modulus = prm.get_double("Bulk modulus");
+      material.gravity      = prm.get_double("Gravity");
+      material.rheology     = prm.get("Rheology");
+      prm.enter_subsection("Newtonian");
+      material.newtonian_viscosity = prm.get_double("Viscosity");
+      prm.leave_subsection();
+      prm.enter_subsection("Flow formulation");
+      material.friction_b1 = prm.get_double("Friction b1");
+      material.cohesion_b2 = prm.get_double("Cohesion b2");
+      prm.leave_subsection();
+      prm.enter_subsection("Strain-rate dependent");
+      material.mu_lower     = prm.get_double("Lower friction");
+      material.mu_upper     = prm.get_double("Upper friction");
+      material.eps_dot_star = prm.get_double("Characteristic strain rate");
+      // cohesion_b2 is the b2 of the law in use; each law has its own entry.
+      if (material.rheology == "strain-rate dependent")
+        material.cohesion_b2 = prm.get_double("Cohesion b2");
+      material.dilatancy  = prm.get_bool("Dilatancy");
+      material.beta_star  = prm.get_double("Dilatancy peak");
+      material.eps_s_star = prm.get_double("Dilatancy strain");
+      prm.leave_subsection();
+      prm.enter_subsection("mu(I)");
+      material.mu_i_static    = prm.get_double("Static friction");
+      material.mu_i_limit     = prm.get_double("Limit friction");
+      material.mu_i_i0        = prm.get_double("I0");
+      material.grain_diameter = prm.get_double("Grain diameter");
+      material.grain_density  = prm.get_double("Grain density");
+      prm.leave_subsection();
+      prm.enter_subsection("Bingham");
+      material.bingham_viscosity    = prm.get_double("Plastic viscosity");
+      material.bingham_yield_stress = prm.get_double("Yield stress");
+      prm.leave_subsection();
+      prm.enter_subsection("Viscosity regularisation");
+      material.regularisation         = prm.get("Type");
+      material.min_strain_rate        = prm.get_double("Minimum strain rate");
+      material.max_viscosity          = prm.get_double("Maximum viscosity");
+      material.papanastasiou_exponent = prm.get_double("Papanastasiou exponent");
+      prm.leave_subsection();
+      prm.leave_subsection();
+      return material;
+    }
+
+
+    /// The entries of section Remeshing.
+    Parameters::Remeshing
+    parse_remeshing(ParameterHandler &prm)
+    {
+      Parameters::Remeshing remeshing;
+      prm.enter_subsection("Remeshing");
+      remeshing.particle_spacing = prm.get_double("Particle spacing");
+      remeshing.alpha            = prm.get_double("Alpha");
+      remeshing.max_particles    = prm.get_integer("Maximum particles");
+      remeshing.free_surface_alpha = prm.get_double("Free-surface alpha");
+      remeshing.removal_distance = prm.get_double("Removal distance");
+      remeshing.volume_correction_time = prm.get_double("Volume correction time");
+      remeshing.volume_correction_by_strain_rate =
+        prm.get("Volume correction weighting") == "strain rate";
+      remeshing.insertion_radius = prm.get_double("Insertion radius");
+      remeshing.drop_dry_wall_triangles = prm.get_bool("Drop dry wall triangles");
+      remeshing.remesh_displacement     = prm.get_double("Remesh displacement");
+      prm.leave_subsection();
+      return remeshing;
+    }
+
+
+    /// The entries of section Time stepping.
+    Parameters::TimeStepping
+    parse_time_stepping(ParameterHandler &prm)
+    {
+      Parameters::TimeStepping time;
+      prm.enter_subsection("Time stepping");
+      time.end_time       = prm.get_double("End time");
+      time.max_time_step  = prm.get_double("Maximum time step");
+      time.rest_time_step = prm.get_double("Maximum time step at rest");
+      time.rest_speed     = prm.get_double("Rest speed");
+      time.min_time_step  = prm.get_double("Minimum time step");
+      time.max_steps      = prm.get_integer("Maximum steps");
+      time.growth_factor  = prm.get_double("Step growth factor");
+      time.courant_number = prm.get_double("Courant number");
+      time.on_failure     = (prm.get("On failure") == "stop") ?
+                              FailurePolicy::stop :
+                              FailurePolicy::cut_step;
+      prm.leave_subsection();
+      return time;
+    }
+
+
+    /// The entries of section Flow solver.
+    Parameters::FlowSolver
+    parse_flow_solver(ParameterHandler &prm)
+    {
+      Parameters::FlowSolver solver;
+      prm.enter_subsection("Flow solver");
+      solver.discretisation = (prm.get("Discretisation") == "Taylor-Hood") ?
+                                Discretisation::taylor_hood :
+                                Discretisation::p1p1_pspg;
+      solver.carry_edge_velocities = prm.get("Taylor-Hood edge velocity") == "carried";
+      solver.pspg_viscous_constant    = prm.get_double("PSPG viscous constant");
+      solver.pspg_inertia_constant    = prm.get_double("PSPG inertia constant");
+      solver.pspg_inertia_residual    = prm.get_bool("PSPG inertia residual");
+      solver.lag_stabilisation        = prm.get_bool("Lag stabilisation");
+      solver.reassemble_viscous_only  = prm.get_bool("Reassemble viscous part only");
+      solver.nonlinear_tolerance      = prm.get_double("Nonlinear tolerance");
+      solver.nonlinear_velocity_scale = prm.get_double("Nonlinear velocity scale");
+      solver.max_nonlinear_iterations = prm.get_integer("Maximum nonlinear iterations");
+      solver.anderson_acceleration    = prm.get("Nonlinear solver") == "Anderson";
+      solver.anderson_depth           = prm.get_integer("Anderson depth");
+      solver.newton_fraction          = prm.get_double("Newton fraction");
+      const std::string linear_solver = prm.get("Linear solver");
+      solver.linear_solver = linear_solver == "iterative" ? LinearSolverKind::iterative :
+                             linear_solver == "block AMG" ? LinearSolverKind::block_amg :
+                                                            LinearSolverKind::direct;
+      solver.direct_solver_package = prm.get("Direct solver package");
+      solver.reuse_factorisation   = prm.get_bool("Reuse factorisation");
+      solver.linear_tolerance      = prm.get_double("Linear tolerance");
+      solver.linear_reduction      = prm.get_double("Linear reduction");
+      solver.direct_backward_error = prm.get_double("Direct backward error");
+      solver.max_refinement_steps  = prm.get_integer("Maximum refinement steps");
+      solver.max_linear_iterations = prm.get_integer("Maximum linear iterations");
+      solver.ilu_fill              = prm.get_integer("ILU fill");
+      prm.leave_subsection();
+      return solver;
+    }
+
+
+    /// The entries of section Output.
+    Parameters::Output
+    parse_output(ParameterHandler &prm)
+    {
+      Parameters::Output output;
+      prm.enter_subsection("Output");
+      output.directory      = prm.get("Directory");
+      output.vtu_interval   = prm.get_integer("VTU interval");
+      output.print_interval = prm.get_integer("Print interval");
+      output.overwrite      = prm.get_bool("Overwrite");
+      output.checkpoint_interval = prm.get_integer("Checkpoint interval");
+      output.timing         = prm.get_bool("Timing");
+      prm.leave_subsection();
+      return output;
+    }
+
+
+    /// Remeshing entries that a pattern cannot check.
+    void
+    check_remeshing(const Parameters::Remeshing &remeshing)
+    {
+      const double h = remeshing.particle_spacing;
+      require(h > 0, "Remeshing/Particle spacing", h, "must be > 0 [m]");
+      require(remeshing.alpha > 0, "Remeshing/Alpha", remeshing.alpha, "must be > 0");
+      require(remeshing.free_surface_alpha <= remeshing.alpha,
+              "Remeshing/Free-surface alpha",
+              remeshing.free_surface_alpha,
+              "must be between 0 (off) and Remeshing/Alpha");
+      require(remeshing.insertion_radius < remeshing.alpha,
+              "Remeshing/Insertion radius",
+              remeshing.insertion_radius,
+              "must be smaller than Remeshing/Alpha");
+    }
+
+
+    /// Material entries that a pattern cannot check, for the law in use.
+    void
+    check_material(const Parameters::Material &material)
+    {
+      require(material.density > 0, "Material/Density", material.density, "must be > 0 [kg/m^3]");
+      require(material.bulk_modulus > 0, "Material/Bulk modulus", material.bulk_modulus, "must be > 0 [Pa]");
+      require(material.newtonian_viscosity > 0 || material.rheology != "newtonian",
+              "Material/Newtonian/Viscosity",
+              material.newtonian_viscosity,
+              "must be > 0 [Pa s]");
+      const std::string &law = material.rheology;
+      if (law == "strain-rate dependent")
+        {
+          require(material.eps_dot_star > 0,
+                  "Material/Strain-rate dependent/Characteristic strain rate",
+                  material.eps_dot_star, "must be > 0 [1/s]");
+          require(material.mu_upper > 0, "Material/Strain-rate dependent/Upper friction",
+                  material.mu_upper, "must be > 0");
+          require(!material.dilatancy || material.eps_s_star > 0,
+                  "Material/Strain-rate dependent/Dilatancy strain", material.eps_s_star,
+                  "must be > 0 when Dilatancy = true");
+        }
+      if (law == "mu(I)")
+        {
+          require(material.mu_i_limit >= material.mu_i_static, "Material/mu(I)/Limit friction",
+                  material.mu_i_limit, "must be >= Static friction");
+          require(material.mu_i_i0 > 0, "Material/mu(I)/I0", material.mu_i_i0, "must be > 0");
+          require(material.grain_diameter > 0, "Material/mu(I)/Grain diameter",
+                  material.grain_diameter, "must be > 0 [m]");
+          require(material.grain_density > 0, "Material/mu(I)/Grain density",
+                  material.grain_density, "must be > 0 [kg/m^3]");
+        }
+      if (law != "newtonian")
+        {
+          const std::string &type = material.regularisation;
+          if (type == "minimum strain rate")
+            require(material.min_strain_rate > 0,
+                    "Material/Viscosity regularisation/Minimum strain rate",
+                    material.min_strain_rate, "must be > 0 [1/s]");
+          if (type == "viscosity cap")
+            require(material.max_viscosity > 0,
+                    "Material/Viscosity regularisation/Maximum viscosity",
+                    material.max_viscosity, "must be > 0 [Pa s]");
+          if (type == "Papanastasiou")
+            require(material.papanastasiou_exponent > 0,
+                    "Material/Viscosity regularisation/Papanastasiou exponent",
+                    material.papanastasiou_exponent, "must be > 0 [s]");
+        }
+    }
+
+
+    /// Time stepping entries, and the volume correction against the steps.
+    void
+    check_time_stepping(const Parameters::TimeStepping &time,
+                        const Parameters::Remeshing    &remeshing,
+                        const Parameters::FlowSolver   &solver)
+    {
+      require(time.end_time > 0, "Time stepping/End time", time.end_time, "must be > 0 [s]");
+      require(time.max_time_step > 0, "Time stepping/Maximum time step", time.max_time_step, "must be > 0 [s]");
+      require(time.min_time_step > 0 && time.min_time_step <= time.max_time_step,
+              "Time stepping/Minimum time step",
+              time.min_time_step,
+              "must be > 0 and <= Maximum time step");
+      require(time.rest_time_step == 0. || time.rest_time_step >= time.max_time_step,
+              "Time stepping/Maximum time step at rest",
+              time.rest_time_step,
+              "must be 0 (off) or at least Time stepping/Maximum time step = " +
+                number_text(time.max_time_step) + " [s]");
+      require(time.rest_speed > 0, "Time stepping/Rest speed", time.rest_speed, "must be > 0 [m/s]");
+      const double longest_step = std::max(time.max_time_step, time.rest_time_step);
+      require(remeshing.volume_correction_time == 0. ||
+                remeshing.volume_correction_time >= longest_step,
+              "Remeshing/Volume correction time",
+              remeshing.volume_correction_time,
+              "must be 0 (off) or at least the longest time step (Time stepping/Maximum "
+              "time step, or Maximum time step at rest) = " +
+                number_text(longest_step) + " [s]");
+      if (remeshing.volume_correction_time > 0. && remeshing.volume_correction_by_strain_rate &&
+          solver.discretisation != Discretisation::p1p1_pspg)
+        throw InputError("Remeshing/Volume correction weighting = strain rate needs "
+                         "Flow solver/Discretisation = P1-P1 PSPG: set it to uniform "
+                         "for Taylor-Hood");
+      require(time.courant_number > 0, "Time stepping/Courant number", time.courant_number, "must be > 0");
+    }
+
+
+    /// Flow solver entries that a pattern cannot check.
+    void
+    check_flow_solver(const Parameters::FlowSolver &solver)
+    {
+      require(solver.nonlinear_tolerance > 0, "Flow solver/Nonlinear tolerance", solver.nonlinear_tolerance, "must be > 0");
+      require(solver.linear_tolerance > 0, "Flow solver/Linear tolerance", solver.linear_tolerance, "must be > 0");
+      require(solver.direct_backward_error > 0 && solver.direct_backward_error < 1,
+              "Flow solver/Direct backward error", solver.direct_backward_error, "must be in (0, 1)");
+      require(solver.pspg_viscous_constant > 0, "Flow solver/PSPG viscous constant", solver.pspg_viscous_constant, "must be > 0");
+
+      require(solver.newton_fraction == 0. || solver.discretisation == Discretisation::p1p1_pspg,
+              "Flow solver/Newton fraction",
+              solver.newton_fraction,
+              "must be 0 with Discretisation = Taylor-Hood (the Newton term is P1-P1 only)");
+      if (solver.linear_solver == LinearSolverKind::direct && solver.symmetric_package() &&
+          solver.discretisation == Discretisation::p1p1_pspg && solver.pspg_inertia_residual)
+        throw InputError("Flow solver/Direct solver package = " + solver.direct_solver_package +
+                         " needs a symmetric system: set Flow solver/PSPG inertia residual = false");
+    }
+
+
+    /// Scene entries against the spacing and gravity.
+    void
+    check_scene(const Parameters::Scene     &scene,
+                const Parameters::Remeshing &remeshing,
+                const Parameters::Material  &material)
+    {
+      const double h = remeshing.particle_spacing;
+      require(scene.block_width >= h, "Scene/Block width", scene.block_width, "must be at least one particle spacing");
+      require(scene.block_height >= h, "Scene/Block height", scene.block_height, "must be at least one particle spacing");
+      require(scene.tank_width >= scene.block_width,
+              "Scene/Tank width",
+              scene.tank_width,
+              "must be >= Scene/Block width (the block must fit in the tank)");
+      require(scene.tank_height > 0, "Scene/Tank height", scene.tank_height, "must be > 0 [m]");
+      require_affordable_spacing(scene, remeshing);
+      require(scene.door_speed == 0. || scene.block_width + h < scene.tank_width,
+              "Scene/Door speed", scene.door_speed,
+              "needs room for the door: Block width + Particle spacing < Tank width");
+      if (scene.normalised_end_time > 0.)
+        require(material.gravity > 0., "Material/Gravity", material.gravity,
+                "must be > 0 when Scene/Normalised end time is used (tau_c = sqrt(H/g))");
+    }
+  } // namespace
+
+
+  void
+  Parameters::declare(ParameterHandler &prm)
+  {
+    declare_scene(prm);
+    declare_material(prm);
+    declare_remeshing(prm);
+    declare_time_stepping(prm);
+    declare_flow_solver(prm);
+    declare_checks(prm);
+    declare_output(prm);
   }
 
 
   void
   Parameters::parse(ParameterHandler &prm)
   {
-    prm.enter_subsection("Scene");
-    scene.type         = prm.get("Type");
-    scene.block_width  = prm.get_double("Block width");
-    scene.block_height = prm.get_double("Block height");
-    scene.tank_width   = prm.get_double("Tank width");
-    scene.tank_height  = prm.get_double("Tank height");
-    scene.wall_layers  = prm.get_integer("Wall layers");
-    scene.normalised_end_time = prm.get_double("Normalised end time");
-    scene.door_speed          = prm.get_double("Door speed");
-    scene.deposit_thickness   = prm.get_double("Deposit thickness");
-    prm.leave_subsection();
-
-    prm.enter_subsection("Material");
-    material.density      = prm.get_double("Density");
-    material.bulk_modulus = prm.get_double("Bulk modulus");
-    material.gravity      = prm.get_double("Gravity");
-    material.rheology     = prm.get("Rheology");
-    prm.enter_subsection("Newtonian");
-    material.newtonian_viscosity = prm.get_double("Viscosity");
-    prm.leave_subsection();
-    prm.enter_subsection("Flow formulation");
-    material.friction_b1 = prm.get_double("Friction b1");
-    material.cohesion_b2 = prm.get_double("Cohesion b2");
-    prm.leave_subsection();
-    prm.enter_subsection("Strain-rate dependent");
-    material.mu_lower     = prm.get_double("Lower friction");
-    material.mu_upper     = prm.get_double("Upper friction");
-    material.eps_dot_star = prm.get_double("Characteristic strain rate");
-    // cohesion_b2 is the b2 of the law in use; each law has its own entry.
-    if (material.rheology == "strain-rate dependent")
-      material.cohesion_b2 = prm.get_double("Cohesion b2");
-    material.dilatancy  = prm.get_bool("Dilatancy");
-    material.beta_star  = prm.get_double("Dilatancy peak");
-    material.eps_s_star = prm.get_double("Dilatancy strain");
-    prm.leave_subsection();
-    prm.enter_subsection("mu(I)");
-    material.mu_i_static    = prm.get_double("Static friction");
-    material.mu_i_limit     = prm.get_double("Limit friction");
-    material.mu_i_i0        = prm.get_double("I0");
-    material.grain_diameter = prm.get_double("Grain diameter");
-    material.grain_density  = prm.get_double("Grain density");
-    prm.leave_subsection();
-    prm.enter_subsection("Bingham");
-    material.bingham_viscosity    = prm.get_double("Plastic viscosity");
-    material.bingham_yield_stress = prm.get_double("Yield stress");
-    prm.leave_subsection();
-    prm.enter_subsection("Viscosity regularisation");
-    material.regularisation         = prm.get("Type");
-    material.min_strain_rate        = prm.get_double("Minimum strain rate");
-    material.max_viscosity          = prm.get_double("Maximum viscosity");
-    material.papanastasiou_exponent = prm.get_double("Papanastasiou exponent");
-    prm.leave_subsection();
-    prm.leave_subsection();
-
-    prm.enter_subsection("Remeshing");
-    remeshing.particle_spacing = prm.get_double("Particle spacing");
-    remeshing.alpha            = prm.get_double("Alpha");
-    remeshing.max_particles    = prm.get_integer("Maximum particles");
-    remeshing.free_surface_alpha = prm.get_double("Free-surface alpha");
-    remeshing.removal_distance = prm.get_double("Removal distance");
-    remeshing.volume_correction_time = prm.get_double("Volume correction time");
-    remeshing.volume_correction_by_strain_rate =
-      prm.get("Volume correction weighting") == "strain rate";
-    remeshing.insertion_radius = prm.get_double("Insertion radius");
-    remeshing.drop_dry_wall_triangles = prm.get_bool("Drop dry wall triangles");
-    remeshing.remesh_displacement     = prm.get_double("Remesh displacement");
-    prm.leave_subsection();
-
-    prm.enter_subsection("Time stepping");
-    time.end_time       = prm.get_double("End time");
-    time.max_time_step  = prm.get_double("Maximum time step");
-    time.rest_time_step = prm.get_double("Maximum time step at rest");
-    time.rest_speed     = prm.get_double("Rest speed");
-    time.min_time_step  = prm.get_double("Minimum time step");
-    time.max_steps      = prm.get_integer("Maximum steps");
-    time.growth_factor  = prm.get_double("Step growth factor");
-    time.courant_number = prm.get_double("Courant number");
-    time.on_failure     = (prm.get("On failure") == "stop") ?
-                            FailurePolicy::stop :
-                            FailurePolicy::cut_step;
-    prm.leave_subsection();
-
-    prm.enter_subsection("Flow solver");
-    solver.discretisation = (prm.get("Discretisation") == "Taylor-Hood") ?
-                              Discretisation::taylor_hood :
-                              Discretisation::p1p1_pspg;
-    solver.carry_edge_velocities = prm.get("Taylor-Hood edge velocity") == "carried";
-    solver.pspg_viscous_constant    = prm.get_double("PSPG viscous constant");
-    solver.pspg_inertia_constant    = prm.get_double("PSPG inertia constant");
-    solver.pspg_inertia_residual    = prm.get_bool("PSPG inertia residual");
-    solver.lag_stabilisation        = prm.get_bool("Lag stabilisation");
-    solver.reassemble_viscous_only  = prm.get_bool("Reassemble viscous part only");
-    solver.nonlinear_tolerance      = prm.get_double("Nonlinear tolerance");
-    solver.nonlinear_velocity_scale = prm.get_double("Nonlinear velocity scale");
-    solver.max_nonlinear_iterations = prm.get_integer("Maximum nonlinear iterations");
-    solver.anderson_acceleration    = prm.get("Nonlinear solver") == "Anderson";
-    solver.anderson_depth           = prm.get_integer("Anderson depth");
-    solver.newton_fraction          = prm.get_double("Newton fraction");
-    const std::string linear_solver = prm.get("Linear solver");
-    solver.linear_solver = linear_solver == "iterative" ? LinearSolverKind::iterative :
-                           linear_solver == "block AMG" ? LinearSolverKind::block_amg :
-                                                          LinearSolverKind::direct;
-    solver.direct_solver_package = prm.get("Direct solver package");
-    solver.reuse_factorisation   = prm.get_bool("Reuse factorisation");
-    solver.linear_tolerance      = prm.get_double("Linear tolerance");
-    solver.linear_reduction      = prm.get_double("Linear reduction");
-    solver.direct_backward_error = prm.get_double("Direct backward error");
-    solver.max_refinement_steps  = prm.get_integer("Maximum refinement steps");
-    solver.max_linear_iterations = prm.get_integer("Maximum linear iterations");
-    solver.ilu_fill              = prm.get_integer("ILU fill");
-    prm.leave_subsection();
+    scene     = parse_scene(prm);
+    material  = parse_material(prm);
+    remeshing = parse_remeshing(prm);
+    time      = parse_time_stepping(prm);
+    solver    = parse_flow_solver(prm);
 
     prm.enter_subsection("Checks");
     checks            = parse_bounds(prm.get("Bounds"));
     max_area_change   = prm.get_double("Maximum area change");
     prm.leave_subsection();
 
-    prm.enter_subsection("Output");
-    output.directory      = prm.get("Directory");
-    output.vtu_interval   = prm.get_integer("VTU interval");
-    output.print_interval = prm.get_integer("Print interval");
-    output.overwrite      = prm.get_bool("Overwrite");
-    output.checkpoint_interval = prm.get_integer("Checkpoint interval");
-    output.timing         = prm.get_bool("Timing");
-    prm.leave_subsection();
+    output = parse_output(prm);
 
     // Checks that a pattern cannot express: strict positivity and the
     // consistency of entries with each other.
-    const double h = remeshing.particle_spacing;
-    require(h > 0, "Remeshing/Particle spacing", h, "must be > 0 [m]");
-    require(remeshing.alpha > 0, "Remeshing/Alpha", remeshing.alpha, "must be > 0");
-    require(remeshing.free_surface_alpha <= remeshing.alpha,
-            "Remeshing/Free-surface alpha",
-            remeshing.free_surface_alpha,
-            "must be between 0 (off) and Remeshing/Alpha");
-    require(remeshing.insertion_radius < remeshing.alpha,
-            "Remeshing/Insertion radius",
-            remeshing.insertion_radius,
-            "must be smaller than Remeshing/Alpha");
-    require(material.density > 0, "Material/Density", material.density, "must be > 0 [kg/m^3]");
-    require(material.bulk_modulus > 0, "Material/Bulk modulus", material.bulk_modulus, "must be > 0 [Pa]");
-    require(material.newtonian_viscosity > 0 || material.rheology != "newtonian",
-            "Material/Newtonian/Viscosity",
-            material.newtonian_viscosity,
-            "must be > 0 [Pa s]");
-    const std::string &law = material.rheology;
-    if (law == "strain-rate dependent")
-      {
-        require(material.eps_dot_star > 0,
-                "Material/Strain-rate dependent/Characteristic strain rate",
-                material.eps_dot_star, "must be > 0 [1/s]");
-        require(material.mu_upper > 0, "Material/Strain-rate dependent/Upper friction",
-                material.mu_upper, "must be > 0");
-        require(!material.dilatancy || material.eps_s_star > 0,
-                "Material/Strain-rate dependent/Dilatancy strain", material.eps_s_star,
-                "must be > 0 when Dilatancy = true");
-      }
-    if (law == "mu(I)")
-      {
-        require(material.mu_i_limit >= material.mu_i_static, "Material/mu(I)/Limit friction",
-                material.mu_i_limit, "must be >= Static friction");
-        require(material.mu_i_i0 > 0, "Material/mu(I)/I0", material.mu_i_i0, "must be > 0");
-        require(material.grain_diameter > 0, "Material/mu(I)/Grain diameter",
-                material.grain_diameter, "must be > 0 [m]");
-        require(material.grain_density > 0, "Material/mu(I)/Grain density",
-                material.grain_density, "must be > 0 [kg/m^3]");
-      }
-    if (law != "newtonian")
-      {
-        const std::string &type = material.regularisation;
-        if (type == "minimum strain rate")
-          require(material.min_strain_rate > 0,
-                  "Material/Viscosity regularisation/Minimum strain rate",
-                  material.min_strain_rate, "must be > 0 [1/s]");
-        if (type == "viscosity cap")
-          require(material.max_viscosity > 0,
-                  "Material/Viscosity regularisation/Maximum viscosity",
-                  material.max_viscosity, "must be > 0 [Pa s]");
-        if (type == "Papanastasiou")
-          require(material.papanastasiou_exponent > 0,
-                  "Material/Viscosity regularisation/Papanastasiou exponent",
-                  material.papanastasiou_exponent, "must be > 0 [s]");
-      }
-    require(time.end_time > 0, "Time stepping/End time", time.end_time, "must be > 0 [s]");
-    require(time.max_time_step > 0, "Time stepping/Maximum time step", time.max_time_step, "must be > 0 [s]");
-    require(time.min_time_step > 0 && time.min_time_step <= time.max_time_step,
-            "Time stepping/Minimum time step",
-            time.min_time_step,
-            "must be > 0 and <= Maximum time step");
-    require(time.rest_time_step == 0. || time.rest_time_step >= time.max_time_step,
-            "Time stepping/Maximum time step at rest",
-            time.rest_time_step,
-            "must be 0 (off) or at least Time stepping/Maximum time step = " +
-              number_text(time.max_time_step) + " [s]");
-    require(time.rest_speed > 0, "Time stepping/Rest speed", time.rest_speed, "must be > 0 [m/s]");
-    const double longest_step = std::max(time.max_time_step, time.rest_time_step);
-    require(remeshing.volume_correction_time == 0. ||
-              remeshing.volume_correction_time >= longest_step,
-            "Remeshing/Volume correction time",
-            remeshing.volume_correction_time,
-            "must be 0 (off) or at least the longest time step (Time stepping/Maximum "
-            "time step, or Maximum time step at rest) = " +
-              number_text(longest_step) + " [s]");
-    if (remeshing.volume_correction_time > 0. && remeshing.volume_correction_by_strain_rate &&
-        solver.discretisation != Discretisation::p1p1_pspg)
-      throw InputError("Remeshing/Volume correction weighting = strain rate needs "
-                       "Flow solver/Discretisation = P1-P1 PSPG: set it to uniform "
-                       "for Taylor-Hood");
-    require(time.courant_number > 0, "Time stepping/Courant number", time.courant_number, "must be > 0");
-    require(solver.nonlinear_tolerance > 0, "Flow solver/Nonlinear tolerance", solver.nonlinear_tolerance, "must be > 0");
-    require(solver.linear_tolerance > 0, "Flow solver/Linear tolerance", solver.linear_tolerance, "must be > 0");
-    require(solver.direct_backward_error > 0 && solver.direct_backward_error < 1,
-            "Flow solver/Direct backward error", solver.direct_backward_error, "must be in (0, 1)");
-    require(solver.pspg_viscous_constant > 0, "Flow solver/PSPG viscous constant", solver.pspg_viscous_constant, "must be > 0");
-
-    require(solver.newton_fraction == 0. || solver.discretisation == Discretisation::p1p1_pspg,
-            "Flow solver/Newton fraction",
-            solver.newton_fraction,
-            "must be 0 with Discretisation = Taylor-Hood (the Newton term is P1-P1 only)");
-    if (solver.linear_solver == LinearSolverKind::direct && solver.symmetric_package() &&
-        solver.discretisation == Discretisation::p1p1_pspg && solver.pspg_inertia_residual)
-      throw InputError("Flow solver/Direct solver package = " + solver.direct_solver_package +
-                       " needs a symmetric system: set Flow solver/PSPG inertia residual = false");
-    require(scene.block_width >= h, "Scene/Block width", scene.block_width, "must be at least one particle spacing");
-    require(scene.block_height >= h, "Scene/Block height", scene.block_height, "must be at least one particle spacing");
-    require(scene.tank_width >= scene.block_width,
-            "Scene/Tank width",
-            scene.tank_width,
-            "must be >= Scene/Block width (the block must fit in the tank)");
-    require(scene.tank_height > 0, "Scene/Tank height", scene.tank_height, "must be > 0 [m]");
-    require_affordable_spacing(scene, remeshing);
-    require(scene.door_speed == 0. || scene.block_width + h < scene.tank_width,
-            "Scene/Door speed", scene.door_speed,
-            "needs room for the door: Block width + Particle spacing < Tank width");
-    if (scene.normalised_end_time > 0.)
-      require(material.gravity > 0., "Material/Gravity", material.gravity,
-              "must be > 0 when Scene/Normalised end time is used (tau_c = sqrt(H/g))");
+    check_remeshing(remeshing);
+    check_material(material);
+    check_time_stepping(time, remeshing, solver);
+    check_flow_solver(solver);
+    check_scene(scene, remeshing, material);
     if (scene.normalised_end_time > 0.)
       time.end_time = scene.normalised_end_time *
                       std::sqrt(scene.block_height / material.gravity);
