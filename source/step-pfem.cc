@@ -186,6 +186,13 @@ namespace PFEM
     interior_particle_ids() const;
     FlowSolveReport
     solve_flow(const double dt);
+    FlowProblem<dim>
+    flow_problem(const double dt, const Function<dim> &body_force) const;
+    void
+    constrain_wall_velocities(const DoFHandler<dim>    &dof_handler,
+                              AffineConstraints<double> &constraints) const;
+    void
+    pass_previous_state();
     bool
     would_invert(const double dt) const;
     void
@@ -223,6 +230,11 @@ namespace PFEM
     };
     Deposit
     measure_deposit() const;
+    using SummaryRows = std::vector<std::pair<std::string, std::string>>;
+    SummaryRows
+    summary_rows(const Deposit &deposit) const;
+    void
+    write_timing(const double segment_time) const;
     void
     write_profile(const Deposit &deposit) const;
     double
@@ -457,7 +469,29 @@ namespace PFEM
   {
     const Functions::ConstantFunction<dim> body_force(std::vector<double>{
       parameters.material.density * gravity[0], parameters.material.density * gravity[1]});
+    const FlowProblem<dim> problem = flow_problem(dt, body_force);
+    {
+      TimerOutput::Scope t(timer, "3a DoF + sparsity setup");
+      if (mesh_is_new)
+        flow_solver.setup(mesh.triangulation, problem);
+      else
+        flow_solver.reuse_mesh(problem);
+      mesh_is_new = false;
+      pass_previous_state();
+    }
 
+    const FlowSolveReport report = flow_solver.solve();
+    if (report.converged)
+      flow_solver.extract_vertex_values(vertex_velocity, vertex_pressure);
+    return report;
+  }
+
+
+  // The data of the step's flow problem; `body_force` must outlive it.
+  auto
+  PFEMProblem::flow_problem(const double dt, const Function<dim> &body_force) const
+    -> FlowProblem<dim>
+  {
     FlowProblem<dim> problem;
     problem.density      = parameters.material.density;
     problem.bulk_modulus = parameters.material.bulk_modulus;
@@ -468,76 +502,80 @@ namespace PFEM
       parameters.remeshing.volume_correction_by_strain_rate;
     problem.make_constraints = [this](const DoFHandler<dim>    &dof_handler,
                                       AffineConstraints<double> &constraints) {
-      const FiniteElement<dim>            &fe = dof_handler.get_fe();
-      std::vector<types::global_dof_index> dofs(fe.n_dofs_per_cell());
-      for (const auto &cell : dof_handler.active_cell_iterators())
-        {
-          cell->get_dof_indices(dofs);
-          for (unsigned int i = 0; i < dofs.size(); ++i)
-            {
-              const auto [component, index] = fe.system_to_component_index(i);
-              if (component >= dim)
-                continue;
-              // Support point on a vertex, or (P2) in the middle of a line.
-              const bool on_vertex = index < cell->n_vertices();
-              const auto line = cell->line(on_vertex ? 0 : index - cell->n_vertices());
-              const unsigned int p = mesh.particle_of_vertex[
-                on_vertex ? cell->vertex_index(index) : line->vertex_index(0)];
-              const unsigned int q = mesh.particle_of_vertex[
-                on_vertex ? cell->vertex_index(index) : line->vertex_index(1)];
-              if (particles.is_wall(p) && particles.is_wall(q) &&
-                  !constraints.is_constrained(dofs[i]))
-                {
-                  constraints.add_line(dofs[i]);
-                  constraints.set_inhomogeneity(
-                    dofs[i],
-                    0.5 * (particles.velocity[p][component] +
-                           particles.velocity[q][component]));
-                }
-            }
-        }
+      constrain_wall_velocities(dof_handler, constraints);
     };
+    return problem;
+  }
 
-    {
-      TimerOutput::Scope t(timer, "3a DoF + sparsity setup");
-      if (mesh_is_new)
-        flow_solver.setup(mesh.triangulation, problem);
-      else
-        flow_solver.reuse_mesh(problem);
-      mesh_is_new = false;
 
-      const unsigned int n_vertices = mesh.particle_of_vertex.size();
-      vertex_velocity.resize(n_vertices);
-      vertex_pressure.resize(n_vertices);
-      for (unsigned int v = 0; v < n_vertices; ++v)
-        {
-          vertex_velocity[v] = particles.velocity[mesh.particle_of_vertex[v]];
-          vertex_pressure[v] = particles.pressure[mesh.particle_of_vertex[v]];
-        }
-      EdgeVelocity<dim> known_edge_velocity;
-      if (parameters.solver.carry_edge_velocities)
-        known_edge_velocity =
-          [this](const unsigned int a, const unsigned int b, Tensor<1, dim> &v) {
-            const auto entry = edge_velocity.find(particle_pair(a, b));
-            if (entry == edge_velocity.end())
-              return false;
-            v = entry->second;
-            return true;
-          };
-      flow_solver.set_previous_state(vertex_velocity, vertex_pressure, known_edge_velocity);
-      if (rheology->uses_accumulated_strain())
-        {
-          std::vector<double> vertex_strain(n_vertices);
-          for (unsigned int v = 0; v < n_vertices; ++v)
-            vertex_strain[v] = particles.accumulated_strain[mesh.particle_of_vertex[v]];
-          flow_solver.set_accumulated_strain(vertex_strain);
-        }
-    }
+  // Every velocity DoF whose support point is a wall particle, or (P2) the
+  // middle of an edge between two wall particles, takes the wall's velocity.
+  void
+  PFEMProblem::constrain_wall_velocities(const DoFHandler<dim>    &dof_handler,
+                                         AffineConstraints<double> &constraints) const
+  {
+    const FiniteElement<dim>            &fe = dof_handler.get_fe();
+    std::vector<types::global_dof_index> dofs(fe.n_dofs_per_cell());
+    for (const auto &cell : dof_handler.active_cell_iterators())
+      {
+        cell->get_dof_indices(dofs);
+        for (unsigned int i = 0; i < dofs.size(); ++i)
+          {
+            const auto [component, index] = fe.system_to_component_index(i);
+            if (component >= dim)
+              continue;
+            // Support point on a vertex, or (P2) in the middle of a line.
+            const bool on_vertex = index < cell->n_vertices();
+            const auto line = cell->line(on_vertex ? 0 : index - cell->n_vertices());
+            const unsigned int p = mesh.particle_of_vertex[
+              on_vertex ? cell->vertex_index(index) : line->vertex_index(0)];
+            const unsigned int q = mesh.particle_of_vertex[
+              on_vertex ? cell->vertex_index(index) : line->vertex_index(1)];
+            if (particles.is_wall(p) && particles.is_wall(q) &&
+                !constraints.is_constrained(dofs[i]))
+              {
+                constraints.add_line(dofs[i]);
+                constraints.set_inhomogeneity(
+                  dofs[i],
+                  0.5 * (particles.velocity[p][component] +
+                         particles.velocity[q][component]));
+              }
+          }
+      }
+  }
 
-    const FlowSolveReport report = flow_solver.solve();
-    if (report.converged)
-      flow_solver.extract_vertex_values(vertex_velocity, vertex_pressure);
-    return report;
+
+  // The previous velocity and pressure (and the accumulated strain, where
+  // the law uses it) from the particles to the mesh vertices.
+  void
+  PFEMProblem::pass_previous_state()
+  {
+    const unsigned int n_vertices = mesh.particle_of_vertex.size();
+    vertex_velocity.resize(n_vertices);
+    vertex_pressure.resize(n_vertices);
+    for (unsigned int v = 0; v < n_vertices; ++v)
+      {
+        vertex_velocity[v] = particles.velocity[mesh.particle_of_vertex[v]];
+        vertex_pressure[v] = particles.pressure[mesh.particle_of_vertex[v]];
+      }
+    EdgeVelocity<dim> known_edge_velocity;
+    if (parameters.solver.carry_edge_velocities)
+      known_edge_velocity =
+        [this](const unsigned int a, const unsigned int b, Tensor<1, dim> &v) {
+          const auto entry = edge_velocity.find(particle_pair(a, b));
+          if (entry == edge_velocity.end())
+            return false;
+          v = entry->second;
+          return true;
+        };
+    flow_solver.set_previous_state(vertex_velocity, vertex_pressure, known_edge_velocity);
+    if (rheology->uses_accumulated_strain())
+      {
+        std::vector<double> vertex_strain(n_vertices);
+        for (unsigned int v = 0; v < n_vertices; ++v)
+          vertex_strain[v] = particles.accumulated_strain[mesh.particle_of_vertex[v]];
+        flow_solver.set_accumulated_strain(vertex_strain);
+      }
   }
 
 
@@ -1220,6 +1258,16 @@ namespace PFEM
 
   namespace
   {
+    /// A value of summary.csv or timing.csv: 8 significant digits.
+    std::string
+    summary_number(const double value)
+    {
+      std::ostringstream text;
+      text << std::setprecision(8) << value;
+      return text.str();
+    }
+
+
     std::string
     format_duration(const double seconds)
     {
@@ -1283,18 +1331,34 @@ namespace PFEM
   PFEMProblem::write_final_summary()
   {
     const double segment_time = seconds_since_start();
-    auto number = [](const double x) {
-      std::ostringstream s;
-      s << std::setprecision(8) << x;
-      return s.str();
-    };
 
-    // Everything but the wall time is also printed, for the tests. The front
-    // of a dam break and the runout of a collapse are the same measure.
+    // Everything but the wall time is also printed, for the tests.
     end_progress_line();
     time_series.finish();
     const Deposit deposit = measure_deposit();
-    std::vector<std::pair<std::string, std::string>> rows = {
+    SummaryRows   rows    = summary_rows(deposit);
+    std::cout << "summary" << std::endl;
+    for (const auto &[name, value] : rows)
+      std::cout << "  " << name << " = " << value << std::endl;
+
+    write_profile(deposit);
+    const bool checks_passed = print_checks(parameters.checks, rows);
+
+    rows.emplace_back("wall_time_s", summary_number(wall_time_before + segment_time));
+    write_summary(parameters.output.directory + "/summary.csv", rows);
+    if (parameters.output.timing)
+      write_timing(segment_time);
+    return checks_passed;
+  }
+
+
+  // The summary values, in the order of checkable_summary_values(). The front
+  // of a dam break and the runout of a collapse are the same measure.
+  PFEMProblem::SummaryRows
+  PFEMProblem::summary_rows(const Deposit &deposit) const
+  {
+    const auto number = summary_number;
+    SummaryRows rows = {
       {"steps", std::to_string(step)},
       {"final_time_s", number(time)},
       {"step_cuts", std::to_string(step_cuts)},
@@ -1322,27 +1386,20 @@ namespace PFEM
       names.push_back(row.first);
     AssertThrow(names == checkable_summary_values(block_fills_tank(parameters.scene, h)),
                 ExcMessage("checkable_summary_values() and the summary disagree"));
+    return rows;
+  }
 
-    std::cout << "summary" << std::endl;
-    for (const auto &[name, value] : rows)
-      std::cout << "  " << name << " = " << value << std::endl;
 
-    write_profile(deposit);
-    const bool checks_passed = print_checks(parameters.checks, rows);
-
-    rows.emplace_back("wall_time_s", number(wall_time_before + segment_time));
-    write_summary(parameters.output.directory + "/summary.csv", rows);
-
-    if (parameters.output.timing)
-      {
-        std::vector<std::pair<std::string, std::string>> timing;
-        for (const auto &[section, seconds] :
-             timer.get_summary_data(TimerOutput::total_wall_time))
-          timing.emplace_back(section, number(seconds));
-        timing.emplace_back("total", number(segment_time));
-        write_summary(parameters.output.directory + "/timing.csv", timing);
-      }
-    return checks_passed;
+  // Output/Timing: the wall time of each phase of this run (or of this
+  // continued part of it) in timing.csv.
+  void
+  PFEMProblem::write_timing(const double segment_time) const
+  {
+    SummaryRows timing;
+    for (const auto &[section, seconds] : timer.get_summary_data(TimerOutput::total_wall_time))
+      timing.emplace_back(section, summary_number(seconds));
+    timing.emplace_back("total", summary_number(segment_time));
+    write_summary(parameters.output.directory + "/timing.csv", timing);
   }
 
 
