@@ -90,163 +90,283 @@ namespace PFEM
           }
       return order;
     }
+
+
+    /// The unknowns in groups of consecutive rows with the same pattern
+    /// (the unknowns of a node), and the graph of the groups. The symbolic
+    /// analysis works on that graph: the unknowns of a group stay
+    /// indistinguishable during the elimination.
+    struct GroupGraph
+    {
+      std::vector<int> group_start; ///< first unknown of each group, and n
+      std::vector<int> graph_start, graph; ///< neighbour groups, compressed
+
+      int
+      size() const
+      {
+        return group_start.size() - 1;
+      }
+
+      int
+      width(const int g) const
+      {
+        return group_start[g + 1] - group_start[g];
+      }
+    };
+
+    GroupGraph
+    group_graph(const int n, const int *row_start, const int *column)
+    {
+      GroupGraph groups;
+      groups.group_start.assign(1, 0);
+      for (int i = 1; i < n; ++i)
+        if (!std::equal(column + row_start[i - 1],
+                        column + row_start[i],
+                        column + row_start[i],
+                        column + row_start[i + 1]))
+          groups.group_start.push_back(i);
+      const int n_groups = groups.group_start.size();
+      groups.group_start.push_back(n);
+      std::vector<int> group_of(n);
+      for (int g = 0; g < n_groups; ++g)
+        std::fill(group_of.begin() + groups.group_start[g],
+                  group_of.begin() + groups.group_start[g + 1],
+                  g);
+
+      std::vector<int> &graph = groups.graph;
+      groups.graph_start.assign(1, 0);
+      for (int g = 0; g < n_groups; ++g)
+        {
+          const int r = groups.group_start[g];
+          for (int e = row_start[r]; e < row_start[r + 1]; ++e)
+            if (graph.size() == std::size_t(groups.graph_start.back()) ||
+                graph.back() != group_of[column[e]])
+              graph.push_back(group_of[column[e]]);
+          groups.graph_start.push_back(graph.size());
+        }
+      return groups;
+    }
+
+
+    /// The elimination order of the groups (permuted k is group order[k])
+    /// and its elimination tree (parent or -1, in the new order).
+    struct GroupOrder
+    {
+      std::vector<int> order, inverse, parent;
+    };
+
+    /// AMD, then a postorder of its elimination tree, which keeps the fill
+    /// and makes every supernode a range of consecutive columns.
+    GroupOrder
+    order_groups(const GroupGraph &groups)
+    {
+      const int        n_groups = groups.size();
+      const int       *start    = groups.graph_start.data();
+      const int       *graph    = groups.graph.data();
+      const std::vector<int> amd = amd_order(n_groups, start, graph);
+      std::vector<int>       amd_inverse(n_groups);
+      for (int k = 0; k < n_groups; ++k)
+        amd_inverse[amd[k]] = k;
+      const std::vector<int> post =
+        postorder(elimination_tree(n_groups, start, graph, amd, amd_inverse));
+      GroupOrder result;
+      result.order.resize(n_groups);
+      result.inverse.resize(n_groups);
+      for (int k = 0; k < n_groups; ++k)
+        {
+          result.order[k]                 = amd[post[k]];
+          result.inverse[result.order[k]] = k;
+        }
+      result.parent = elimination_tree(n_groups, start, graph, result.order, result.inverse);
+      return result;
+    }
+
+
+    /// The neighbour groups of the k-th group in the new order.
+    std::pair<const int *, const int *>
+    neighbours(const GroupGraph &groups, const GroupOrder &order, const int k)
+    {
+      return std::make_pair(groups.graph.data() + groups.graph_start[order.order[k]],
+                            groups.graph.data() + groups.graph_start[order.order[k] + 1]);
+    }
+
+
+    /// Column counts of L, in unknowns: row k of L is the set of groups met
+    /// when walking up the tree from each i < k with a(k,i) != 0, until k.
+    std::vector<int>
+    column_counts(const GroupGraph &groups, const GroupOrder &order)
+    {
+      const int        n_groups = groups.size();
+      std::vector<int> count(n_groups), mark(n_groups, -1);
+      for (int k = 0; k < n_groups; ++k)
+        {
+          const int width = groups.width(order.order[k]);
+          count[k] += width;
+          mark[k] = k;
+          for (auto [e, end] = neighbours(groups, order, k); e != end; ++e)
+            for (int j = order.inverse[*e]; j < k && mark[j] != k; j = order.parent[j])
+              {
+                mark[j] = k;
+                count[j] += width;
+              }
+        }
+      return count;
+    }
+
+
+    /// Supernodes, as the first group of each (and the number of groups):
+    /// group j joins the supernode that ends with its child j-1 if that
+    /// adds few explicit zeros (the stored height of its columns grows from
+    /// count[j-1] to width(j-1) + count[j]); fundamental supernodes (no
+    /// zeros) are the case relaxed_zeros = 0.
+    std::vector<int>
+    relaxed_supernodes(const GroupGraph       &groups,
+                       const GroupOrder       &order,
+                       const std::vector<int> &count,
+                       const unsigned int      max_relaxed_columns,
+                       const double            relaxed_zeros)
+    {
+      const int  n_groups = groups.size();
+      const auto width    = [&](const int k) { return groups.width(order.order[k]); };
+      std::vector<int> first_group(1, 0);
+      std::size_t      columns = width(0), zeros = 0;
+      std::size_t      entries = columns * count[0];
+      for (int j = 1; j < n_groups; ++j)
+        {
+          const std::size_t growth      = width(j - 1) + count[j] - count[j - 1];
+          const std::size_t new_zeros   = zeros + columns * growth;
+          const std::size_t new_entries = entries + columns * growth +
+                                          std::size_t(width(j)) * count[j];
+          const std::size_t new_columns = columns + width(j);
+          const bool        merge =
+            order.parent[j - 1] == j &&
+            (new_zeros == 0 ||
+             (new_columns <= max_relaxed_columns &&
+              double(new_zeros) <= relaxed_zeros * double(new_entries)));
+          if (merge)
+            {
+              columns = new_columns;
+              entries = new_entries;
+              zeros   = new_zeros;
+            }
+          else
+            {
+              first_group.push_back(j);
+              columns = width(j);
+              entries = std::size_t(columns) * count[j];
+              zeros   = 0;
+            }
+        }
+      first_group.push_back(n_groups);
+      return first_group;
+    }
+
+
+    /// Row groups of each supernode below its pivots (compressed, sorted):
+    /// its own entries and its children's rows that lie below its last
+    /// group; and the children of each supernode.
+    struct RowsBelowPivots
+    {
+      std::vector<int>              start, groups;
+      std::vector<std::vector<int>> children;
+    };
+
+    RowsBelowPivots
+    rows_below_pivots(const GroupGraph       &graph,
+                      const GroupOrder       &order,
+                      const std::vector<int> &first_group)
+    {
+      const int        n_supernodes = first_group.size() - 1;
+      std::vector<int> supernode_of(graph.size());
+      for (int s = 0; s < n_supernodes; ++s)
+        std::fill(supernode_of.begin() + first_group[s],
+                  supernode_of.begin() + first_group[s + 1],
+                  s);
+
+      RowsBelowPivots   result;
+      std::vector<int> &below = result.groups;
+      result.start.assign(1, 0);
+      result.children.resize(n_supernodes);
+      std::vector<int> mark(graph.size(), -1);
+      for (int s = 0; s < n_supernodes; ++s)
+        {
+          const int   last  = first_group[s + 1] - 1;
+          std::size_t begin = below.size();
+          const auto  add   = [&](const int i) {
+            if (i > last && mark[i] != s)
+              {
+                mark[i] = s;
+                below.push_back(i);
+              }
+          };
+          for (int j = first_group[s]; j <= last; ++j)
+            for (auto [e, end] = neighbours(graph, order, j); e != end; ++e)
+              add(order.inverse[*e]);
+          for (const int c : result.children[s])
+            for (int e = result.start[c]; e < result.start[c + 1]; ++e)
+              add(below[e]);
+          std::sort(below.begin() + begin, below.end());
+          result.start.push_back(below.size());
+          if (below.size() > begin)
+            result.children[supernode_of[below[begin]]].push_back(s);
+        }
+      return result;
+    }
   } // namespace
 
 
 
+  // The symbolic phase: the order and the supernodes on the graph of the
+  // column groups, then everything in unknowns.
   void
   SparseLDLT::analyze(const int n_rows, const int *row_start_in, const int *column)
   {
     n = n_rows;
+    const GroupGraph       groups      = group_graph(n, row_start_in, column);
+    const GroupOrder       order       = order_groups(groups);
+    const std::vector<int> group_first = set_permutation(groups.group_start, order.order);
+    const std::vector<int> first_group = relaxed_supernodes(
+      groups, order, column_counts(groups, order), max_relaxed_columns, relaxed_zeros);
+    const RowsBelowPivots below = rows_below_pivots(groups, order, first_group);
 
-    // Groups of consecutive rows with the same pattern (the unknowns of a
-    // node). The symbolic analysis works on the graph of the groups: their
-    // unknowns stay indistinguishable during the elimination.
-    std::vector<int> group_start(1, 0);
-    for (int i = 1; i < n; ++i)
-      if (!std::equal(column + row_start_in[i - 1],
-                      column + row_start_in[i],
-                      column + row_start_in[i],
-                      column + row_start_in[i + 1]))
-        group_start.push_back(i);
-    const int n_groups = group_start.size();
-    group_start.push_back(n);
-    std::vector<int> group_of(n);
-    for (int g = 0; g < n_groups; ++g)
-      std::fill(group_of.begin() + group_start[g], group_of.begin() + group_start[g + 1], g);
-    const auto width = [&](const int g) { return group_start[g + 1] - group_start[g]; };
+    const std::size_t largest_front =
+      set_supernode_rows(group_first, first_group, below.start, below.groups);
+    locate_front_entries(set_lower_triangle(row_start_in, column), below.children);
+    set_children(below.children);
+    factor.resize(factor_start.back());
+    schedule_threads(front_work());
 
-    std::vector<int> graph_start(1, 0), graph;
-    for (int g = 0; g < n_groups; ++g)
+    workspaces.resize(subtree_roots.empty() ? 1 : threads);
+    for (Workspace &workspace : workspaces)
       {
-        const int r = group_start[g];
-        for (int e = row_start_in[r]; e < row_start_in[r + 1]; ++e)
-          if (graph.size() == std::size_t(graph_start.back()) ||
-              graph.back() != group_of[column[e]])
-            graph.push_back(group_of[column[e]]);
-        graph_start.push_back(graph.size());
+        workspace.front.resize(largest_front * largest_front);
+        workspace.block.resize(largest_front * largest_front);
       }
+  }
 
-    // Order: AMD, then a postorder of its elimination tree, which keeps the
-    // fill and makes every supernode a range of consecutive columns.
-    const std::vector<int> amd = amd_order(n_groups, graph_start.data(), graph.data());
-    std::vector<int>       amd_inverse(n_groups);
-    for (int k = 0; k < n_groups; ++k)
-      amd_inverse[amd[k]] = k;
-    const std::vector<int> post = postorder(
-      elimination_tree(n_groups, graph_start.data(), graph.data(), amd, amd_inverse));
-    std::vector<int> order(n_groups), inverse(n_groups);
-    for (int k = 0; k < n_groups; ++k)
-      {
-        order[k]          = amd[post[k]];
-        inverse[order[k]] = k;
-      }
-    const std::vector<int> parent =
-      elimination_tree(n_groups, graph_start.data(), graph.data(), order, inverse);
-    const auto neighbours = [&](const int k) {
-      return std::make_pair(graph.data() + graph_start[order[k]],
-                            graph.data() + graph_start[order[k] + 1]);
-    };
-    const auto ordered_width = [&](const int k) { return width(order[k]); };
 
-    // The unknowns in the new order, and the first one of each group.
+  std::vector<int>
+  SparseLDLT::set_permutation(const std::vector<int> &group_start, const std::vector<int> &order)
+  {
+    const int        n_groups = order.size();
     std::vector<int> group_first(n_groups + 1, 0);
     for (int k = 0; k < n_groups; ++k)
-      group_first[k + 1] = group_first[k] + ordered_width(k);
+      group_first[k + 1] = group_first[k] + (group_start[order[k] + 1] - group_start[order[k]]);
     permutation.resize(n);
-    std::vector<int> unknown_inverse(n);
     for (int k = 0; k < n_groups; ++k)
-      for (int t = 0; t < ordered_width(k); ++t)
-        {
-          permutation[group_first[k] + t]                        = group_start[order[k]] + t;
-          unknown_inverse[group_start[order[k]] + t] = group_first[k] + t;
-        }
+      for (int t = 0; t < group_first[k + 1] - group_first[k]; ++t)
+        permutation[group_first[k] + t] = group_start[order[k]] + t;
+    return group_first;
+  }
 
-    // Column counts of L, in unknowns: row k of L is the set of groups met
-    // when walking up the tree from each i < k with a(k,i) != 0, until k.
-    std::vector<int> count(n_groups), mark(n_groups, -1);
-    for (int k = 0; k < n_groups; ++k)
-      {
-        count[k] += ordered_width(k);
-        mark[k] = k;
-        for (auto [e, end] = neighbours(k); e != end; ++e)
-          for (int j = inverse[*e]; j < k && mark[j] != k; j = parent[j])
-            {
-              mark[j] = k;
-              count[j] += ordered_width(k);
-            }
-      }
 
-    // Supernodes: group j joins the supernode that ends with its child j-1
-    // if that adds few explicit zeros (the stored height of its columns
-    // grows from count[j-1] to width(j-1) + count[j]); fundamental
-    // supernodes (no zeros) are the case relaxed_zeros = 0.
-    std::vector<int> first_group(1, 0);
-    std::size_t      columns = ordered_width(0), zeros = 0;
-    std::size_t      entries = columns * count[0];
-    for (int j = 1; j < n_groups; ++j)
-      {
-        const std::size_t growth = ordered_width(j - 1) + count[j] - count[j - 1];
-        const std::size_t new_zeros   = zeros + columns * growth;
-        const std::size_t new_entries = entries + columns * growth +
-                                        std::size_t(ordered_width(j)) * count[j];
-        const std::size_t new_columns = columns + ordered_width(j);
-        const bool        merge =
-          parent[j - 1] == j &&
-          (new_zeros == 0 ||
-           (new_columns <= max_relaxed_columns &&
-            double(new_zeros) <= relaxed_zeros * double(new_entries)));
-        if (merge)
-          {
-            columns = new_columns;
-            entries = new_entries;
-            zeros   = new_zeros;
-          }
-        else
-          {
-            first_group.push_back(j);
-            columns = ordered_width(j);
-            entries = std::size_t(columns) * count[j];
-            zeros   = 0;
-          }
-      }
-    const int n_supernodes = first_group.size();
-    first_group.push_back(n_groups);
-    std::vector<int> supernode_of(n_groups);
-    for (int s = 0; s < n_supernodes; ++s)
-      std::fill(supernode_of.begin() + first_group[s],
-                supernode_of.begin() + first_group[s + 1],
-                s);
-
-    // Row groups of each supernode below its pivots: its own entries and
-    // its children's rows that lie below its last group.
-    std::vector<int>              below_start(1, 0), below;
-    std::vector<std::vector<int>> child_lists(n_supernodes);
-    std::fill(mark.begin(), mark.end(), -1);
-    for (int s = 0; s < n_supernodes; ++s)
-      {
-        const int   last  = first_group[s + 1] - 1;
-        std::size_t begin = below.size();
-        const auto  add   = [&](const int i) {
-          if (i > last && mark[i] != s)
-            {
-              mark[i] = s;
-              below.push_back(i);
-            }
-        };
-        for (int j = first_group[s]; j <= last; ++j)
-          for (auto [e, end] = neighbours(j); e != end; ++e)
-            add(inverse[*e]);
-        for (const int c : child_lists[s])
-          for (int e = below_start[c]; e < below_start[c + 1]; ++e)
-            add(below[e]);
-        std::sort(below.begin() + begin, below.end());
-        below_start.push_back(below.size());
-        if (below.size() > begin)
-          child_lists[supernode_of[below[begin]]].push_back(s);
-      }
-
-    // The same in unknowns: columns, rows and storage of each supernode.
+  std::size_t
+  SparseLDLT::set_supernode_rows(const std::vector<int> &group_first,
+                                 const std::vector<int> &first_group,
+                                 const std::vector<int> &below_start,
+                                 const std::vector<int> &below)
+  {
+    const int n_supernodes = first_group.size() - 1;
     first_column.resize(n_supernodes + 1);
     row_start.assign(1, 0);
     rows.clear();
@@ -267,8 +387,16 @@ namespace PFEM
                                m * (first_column[s + 1] - first_column[s]));
         largest_front = std::max(largest_front, m);
       }
+    return largest_front;
+  }
 
-    // The lower triangle of the permuted matrix, by columns.
+
+  std::vector<int>
+  SparseLDLT::set_lower_triangle(const int *row_start_in, const int *column)
+  {
+    std::vector<int> unknown_inverse(n);
+    for (int k = 0; k < n; ++k)
+      unknown_inverse[permutation[k]] = k;
     lower_start.assign(n + 1, 0);
     std::vector<int> lower_row;
     lower_source.clear();
@@ -282,9 +410,15 @@ namespace PFEM
             }
         lower_start[k + 1] = lower_row.size();
       }
+    return lower_row;
+  }
 
-    // Where the entries of A and the rows of the children's update
-    // matrices land in each front (column-major, m x m).
+
+  void
+  SparseLDLT::locate_front_entries(const std::vector<int>              &lower_row,
+                                   const std::vector<std::vector<int>> &child_lists)
+  {
+    const int        n_supernodes = first_column.size() - 1;
     std::vector<int> position_in_front(n);
     front_index.resize(lower_row.size());
     position_in_parent.assign(rows.size(), 0);
@@ -303,18 +437,28 @@ namespace PFEM
                ++e)
             position_in_parent[e] = position_in_front[rows[e]];
       }
+  }
 
-    factor.resize(factor_start.back());
 
+  void
+  SparseLDLT::set_children(const std::vector<std::vector<int>> &child_lists)
+  {
     children_start.assign(1, 0);
     children.clear();
-    for (int s = 0; s < n_supernodes; ++s)
+    for (const std::vector<int> &list : child_lists)
       {
-        children.insert(children.end(), child_lists[s].begin(), child_lists[s].end());
+        children.insert(children.end(), list.begin(), list.end());
         children_start.push_back(children.size());
       }
-    // Work of a front: its pivot panel, its update matrix and the sums
-    // into it, in multiply-adds.
+  }
+
+
+  // Work of a front: its pivot panel, its update matrix and the sums into
+  // it, in multiply-adds.
+  std::vector<double>
+  SparseLDLT::front_work() const
+  {
+    const int           n_supernodes = first_column.size() - 1;
     std::vector<double> work(n_supernodes);
     for (int s = 0; s < n_supernodes; ++s)
       {
@@ -322,14 +466,7 @@ namespace PFEM
         const double m  = row_start[s + 1] - row_start[s];
         work[s]         = ns * (ns * m + (m - ns) * (m - ns)) / 2. + m * m / 2.;
       }
-    schedule_threads(work);
-
-    workspaces.resize(subtree_roots.empty() ? 1 : threads);
-    for (Workspace &workspace : workspaces)
-      {
-        workspace.front.resize(largest_front * largest_front);
-        workspace.block.resize(largest_front * largest_front);
-      }
+    return work;
   }
 
 

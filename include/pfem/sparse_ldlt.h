@@ -142,6 +142,34 @@ namespace PFEM
       return (row_start[s + 1] - row_start[s]) - (first_column[s + 1] - first_column[s]);
     }
 
+    // The parts of analyze() that set members, in the order it calls them.
+
+    /// The permutation of the unknowns from the order of their groups;
+    /// returns the first unknown of each ordered group.
+    std::vector<int>
+    set_permutation(const std::vector<int> &group_start, const std::vector<int> &order);
+    /// first_column, rows and the factor's storage of each supernode, from
+    /// its groups and its row groups below the pivots; returns the largest
+    /// front's size.
+    std::size_t
+    set_supernode_rows(const std::vector<int> &group_first,
+                       const std::vector<int> &first_group,
+                       const std::vector<int> &below_start,
+                       const std::vector<int> &below);
+    /// The lower triangle of the permuted matrix by columns (lower_start,
+    /// lower_source); returns the row of each of its entries.
+    std::vector<int>
+    set_lower_triangle(const int *row_start_in, const int *column);
+    /// front_index and position_in_parent.
+    void
+    locate_front_entries(const std::vector<int>              &lower_row,
+                         const std::vector<std::vector<int>> &child_lists);
+    void
+    set_children(const std::vector<std::vector<int>> &child_lists);
+    /// Estimated multiply-adds of each front.
+    std::vector<double>
+    front_work() const;
+
     void
     schedule_threads(const std::vector<double> &work);
 
