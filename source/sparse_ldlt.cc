@@ -312,6 +312,24 @@ namespace PFEM
         }
       return result;
     }
+
+
+    /// The work of the busiest of `threads` threads if each takes the next
+    /// of these subtrees, most work first.
+    double
+    busiest_thread_work(const std::vector<int>    &roots,
+                        const std::vector<double> &subtree_work,
+                        const unsigned int         threads)
+    {
+      std::vector<double> by_work;
+      for (const int r : roots)
+        by_work.push_back(subtree_work[r]);
+      std::sort(by_work.begin(), by_work.end(), std::greater<>());
+      std::vector<double> load(threads, 0.);
+      for (const double w : by_work)
+        *std::min_element(load.begin(), load.end()) += w;
+      return *std::max_element(load.begin(), load.end());
+    }
   } // namespace
 
 
@@ -488,9 +506,28 @@ namespace PFEM
     if (threads < 2)
       return;
 
-    // Supernodes are in postorder: a subtree is a range ending at its root.
+    std::vector<int>          parent;
+    const std::vector<double> subtree_work = work_of_subtrees(work, parent);
+    const double best_time = choose_subtrees(work, subtree_work, parent);
+    thread_speedup = std::accumulate(work.begin(), work.end(), 0.) / best_time;
+    if (subtree_roots.empty() || thread_speedup < 1.05)
+      {
+        subtree_roots.clear();
+        top_supernodes.clear();
+        thread_speedup = 1.;
+        return;
+      }
+    assign_roles(subtree_work);
+  }
+
+
+  // Supernodes are in postorder: a subtree is a range ending at its root.
+  std::vector<double>
+  SparseLDLT::work_of_subtrees(const std::vector<double> &work, std::vector<int> &parent)
+  {
+    const int           n_supernodes = work.size();
     std::vector<double> subtree_work(work);
-    std::vector<int>    parent(n_supernodes, -1);
+    parent.assign(n_supernodes, -1);
     subtree_first.resize(n_supernodes);
     for (int s = 0; s < n_supernodes; ++s)
       {
@@ -503,26 +540,27 @@ namespace PFEM
             subtree_first[s] = std::min(subtree_first[s], subtree_first[c]);
           }
       }
-    const double total = std::accumulate(work.begin(), work.end(), 0.);
+    return subtree_work;
+  }
 
+
+  // The greedy search; sets subtree_roots and top_supernodes, and returns
+  // the estimated time of that schedule (the total work if no split is
+  // faster).
+  double
+  SparseLDLT::choose_subtrees(const std::vector<double> &work,
+                              const std::vector<double> &subtree_work,
+                              const std::vector<int>    &parent)
+  {
     std::vector<int> candidates, above;
-    for (int s = 0; s < n_supernodes; ++s)
+    for (unsigned int s = 0; s < work.size(); ++s)
       if (parent[s] == -1)
         candidates.push_back(s);
-    double     above_work = 0., best_time = total;
-    const auto threads_time = [&]() {
-      std::vector<double> by_work;
-      for (const int r : candidates)
-        by_work.push_back(subtree_work[r]);
-      std::sort(by_work.begin(), by_work.end(), std::greater<>());
-      std::vector<double> load(threads, 0.);
-      for (const double w : by_work)
-        *std::min_element(load.begin(), load.end()) += w;
-      return *std::max_element(load.begin(), load.end());
-    };
+    double above_work = 0.;
+    double best_time  = std::accumulate(work.begin(), work.end(), 0.);
     for (;;)
       {
-        const double time = threads_time() + above_work;
+        const double time = busiest_thread_work(candidates, subtree_work, threads) + above_work;
         if (time < best_time)
           {
             best_time      = time;
@@ -544,15 +582,15 @@ namespace PFEM
         above.push_back(r);
         above_work += work[r];
       }
+    return best_time;
+  }
 
-    thread_speedup = total / best_time;
-    if (subtree_roots.empty() || thread_speedup < 1.05)
-      {
-        subtree_roots.clear();
-        top_supernodes.clear();
-        thread_speedup = 1.;
-        return;
-      }
+
+  // The chosen subtrees, most work first, their roots and the supernodes
+  // above them; and the storage of the updates those two kinds keep.
+  void
+  SparseLDLT::assign_roles(const std::vector<double> &subtree_work)
+  {
     std::sort(subtree_roots.begin(), subtree_roots.end(), [&](const int a, const int b) {
       return subtree_work[a] > subtree_work[b];
     });
@@ -564,7 +602,7 @@ namespace PFEM
     // One array for all kept updates, which keeps its memory from one
     // pattern to the next.
     std::size_t size = 0;
-    for (int s = 0; s < n_supernodes; ++s)
+    for (unsigned int s = 0; s < role.size(); ++s)
       if (role[s] != Role::in_subtree)
         {
           kept_start[s] = size;

@@ -172,6 +172,16 @@ namespace PFEM
 
     void
     schedule_threads(const std::vector<double> &work);
+    /// The work of the subtree of each supernode; sets subtree_first and
+    /// the parent of each supernode (-1: a root).
+    std::vector<double>
+    work_of_subtrees(const std::vector<double> &work, std::vector<int> &parent);
+    double
+    choose_subtrees(const std::vector<double> &work,
+                    const std::vector<double> &subtree_work,
+                    const std::vector<int>    &parent);
+    void
+    assign_roles(const std::vector<double> &subtree_work);
 
     void
     factorize_supernode(int s, const double *value, Workspace &workspace);
