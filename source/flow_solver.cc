@@ -1863,6 +1863,75 @@ namespace PFEM
         }
       return 0;
     }
+
+
+    /// A later Picard iteration on the same mesh: BiCGSTAB on the matrix
+    /// `columns`, preconditioned by the factor of an earlier matrix (same
+    /// scaling), started from the last solution x / dof_scaling. Returns
+    /// its iterations (x then holds the solution), or 0 if it did not
+    /// converge (x unchanged).
+    template <typename Matrix, typename Inverse>
+    unsigned int
+    solve_with_earlier_factor(const Matrix                           &columns,
+                              const Eigen::Map<const Eigen::VectorXd> &b,
+                              Eigen::Map<Eigen::VectorXd>             &x,
+                              const Epetra_Vector                     &dof_scaling,
+                              const Inverse                           &apply_inverse,
+                              const double                             tolerance)
+    {
+      Eigen::VectorXd y(x.size());
+      for (int i = 0; i < x.size(); ++i)
+        y[i] = x[i] / dof_scaling[i];
+      const unsigned int iterations = preconditioned_bicgstab(columns,
+                                                              Eigen::VectorXd(b),
+                                                              y,
+                                                              apply_inverse,
+                                                              tolerance,
+                                                              /*max_iterations=*/20);
+      if (iterations > 0)
+        x = y;
+      return iterations;
+    }
+
+
+    /// Without pivoting, the factorisation of a badly conditioned
+    /// quasi-definite system can lose accuracy: check the direct solution
+    /// x of A x = b, and refine it. Returns the refinement steps; throws a
+    /// NumericalFailure if the backward error stays too large.
+    template <typename Rows, typename Inverse>
+    unsigned int
+    refine_direct_solution(const Rows                   &rows,
+                           const double                 *b,
+                           double                       *x,
+                           const Inverse                &apply_inverse,
+                           const Parameters::FlowSolver &parameters)
+    {
+      const int  n       = rows.n;
+      const auto inverse = [&](const double *r, double *dx) {
+        Eigen::Map<Eigen::VectorXd>(dx, n) = apply_inverse(Eigen::Map<const Eigen::VectorXd>(r, n));
+      };
+      const Refinement refinement = refine_solution(n,
+                                                    rows.row_start,
+                                                    rows.column,
+                                                    rows.value,
+                                                    b,
+                                                    x,
+                                                    inverse,
+                                                    parameters.direct_backward_error,
+                                                    parameters.max_refinement_steps);
+      if (refinement.backward_error > parameters.direct_backward_error)
+        {
+          std::ostringstream text;
+          text << parameters.direct_solver_package << ": backward error "
+               << refinement.backward_error << " after " << refinement.steps
+               << " refinement steps, above Flow solver/Direct "
+               << "backward error = " << parameters.direct_backward_error
+               << " (the system is too badly conditioned for a factorisation without "
+                  "pivoting: use Amesos_Klu or Eigen_SparseLU)";
+          throw NumericalFailure(text.str());
+        }
+      return refinement.steps;
+    }
   } // namespace
 
 
@@ -1891,57 +1960,20 @@ namespace PFEM
       return e.apply_inverse(r, supernodal);
     };
 
-    // A later Picard iteration on the same mesh: the factor of an earlier
-    // matrix (same scaling) preconditions BiCGSTAB, started from the last
-    // solution. Refactorise only if that does not converge.
     if (reuse_factor && e.factorised)
-      {
-        const auto      columns = EigenSolvers::symmetric_columns(rows);
-        Eigen::VectorXd y(n);
-        for (int i = 0; i < n; ++i)
-          y[i] = x[i] / (*dof_scaling.trilinos_vector()(0))[i];
-        const unsigned int iterations = preconditioned_bicgstab(columns,
-                                                                Eigen::VectorXd(b),
-                                                                y,
-                                                                apply_inverse,
-                                                                parameters.linear_tolerance,
-                                                                /*max_iterations=*/20);
-        if (iterations > 0)
-          {
-            x = y;
-            return iterations;
-          }
-      }
+      if (const unsigned int iterations =
+            solve_with_earlier_factor(EigenSolvers::symmetric_columns(rows),
+                                      b,
+                                      x,
+                                      *dof_scaling.trilinos_vector()(0),
+                                      apply_inverse,
+                                      parameters.linear_tolerance);
+          iterations > 0)
+        return iterations;
 
     e.factorize_symmetric(rows, supernodal);
     x = apply_inverse(b);
-
-    // Without pivoting, the factorisation of a badly conditioned
-    // quasi-definite system can lose accuracy: check, and refine.
-    const auto inverse = [&](const double *r, double *dx) {
-      Eigen::Map<Eigen::VectorXd>(dx, n) = apply_inverse(Eigen::Map<const Eigen::VectorXd>(r, n));
-    };
-    const Refinement refinement = refine_solution(n,
-                                                  rows.row_start,
-                                                  rows.column,
-                                                  rows.value,
-                                                  b.data(),
-                                                  x.data(),
-                                                  inverse,
-                                                  parameters.direct_backward_error,
-                                                  parameters.max_refinement_steps);
-    if (refinement.backward_error > parameters.direct_backward_error)
-      {
-        std::ostringstream text;
-        text << parameters.direct_solver_package << ": backward error "
-             << refinement.backward_error << " after " << refinement.steps
-             << " refinement steps, above Flow solver/Direct "
-             << "backward error = " << parameters.direct_backward_error
-             << " (the system is too badly conditioned for a factorisation without "
-                "pivoting: use Amesos_Klu or Eigen_SparseLU)";
-        throw NumericalFailure(text.str());
-      }
-    return refinement.steps;
+    return refine_direct_solution(rows, b.data(), x.data(), apply_inverse, parameters);
   }
 
 
