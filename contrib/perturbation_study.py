@@ -177,7 +177,7 @@ def comparison_line(scene, runs, other, other_label):
                                                 "; ".join(parts))
 
 
-def main():
+def parse_arguments():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scenes", nargs="+")
     parser.add_argument("--set", action="append", default=[], dest="overrides")
@@ -198,71 +198,82 @@ def main():
     parser.add_argument("--base-run", metavar="PATTERN",
                         help="take the base runs from these directories ({scene}: its name)")
     args = parser.parse_args()
-    scenes = [os.path.abspath(s) for s in args.scenes]
-    presets = [os.path.abspath(p) for p in args.preset]
-    perturbations = chosen_perturbations(args.runs)
+    args.scenes = [os.path.abspath(s) for s in args.scenes]
+    args.preset = [os.path.abspath(p) for p in args.preset]
+    args.perturbations = chosen_perturbations(args.runs)
+    return args
 
+
+def base_runs(args):
+    """The base run of each scene: (its row, {scene: run directory},
+    {scene: the parameter file of its perturbed runs}) for the scenes whose
+    base run finished."""
+    scenes = args.scenes
     if args.base_run:
         base_dirs = {s: os.path.abspath(args.base_run.format(scene=name_of(s))) for s in scenes}
         for s in scenes:
             check_base_run(base_dirs[s])
-        base = [{"outcome": "ok"} for s in scenes]
         inputs = {s: copied_parameters(base_dirs[s], os.path.join(args.out, args.label), s)
                   for s in scenes}
-    else:
-        base = validate_columns.run_many(
-            [(s, os.path.join(args.label, "base"), args.overrides, presets) for s in scenes],
-            args.jobs, args.build, args.out, collect_only=args.collect_only)
-        base_dirs = {s: os.path.abspath(os.path.join(args.out, args.label, "base", name_of(s)))
-                     for s in scenes}
-        inputs = {s: s for s, r in zip(scenes, base) if r["outcome"] == "ok"}
+        return [{"outcome": "ok"} for s in scenes], base_dirs, inputs
+    base = validate_columns.run_many(
+        [(s, os.path.join(args.label, "base"), args.overrides, args.preset) for s in scenes],
+        args.jobs, args.build, args.out, collect_only=args.collect_only)
+    base_dirs = {s: os.path.abspath(os.path.join(args.out, args.label, "base", name_of(s)))
+                 for s in scenes}
+    return base, base_dirs, {s: s for s, r in zip(scenes, base) if r["outcome"] == "ok"}
 
-    perturbed = []
-    for run, entry, change in perturbations:
-        perturbed += [(inputs[s], os.path.join(args.label, run),
-                       args.overrides + ["%s=%.12g" % (entry[1],
-                                                       change(used_value(base_dirs[s], entry)))],
-                       presets) for s in scenes if s in inputs]
-    rows = validate_columns.run_many(perturbed, args.jobs, args.build, args.out,
-                                     collect_only=args.collect_only)
 
-    def run_dir(task):
-        return os.path.join(args.out, task[1], name_of(task[0]))
+def perturbed_runs(args, base_dirs, inputs):
+    """Run the perturbations of every scene whose base run finished; return
+    (tasks, rows) as validate_columns.run_many() takes and gives them."""
+    tasks = []
+    for run, entry, change in args.perturbations:
+        tasks += [(inputs[s], os.path.join(args.label, run),
+                   args.overrides + ["%s=%.12g" % (entry[1],
+                                                   change(used_value(base_dirs[s], entry)))],
+                   args.preset) for s in args.scenes if s in inputs]
+    return tasks, validate_columns.run_many(tasks, args.jobs, args.build, args.out,
+                                            collect_only=args.collect_only)
 
-    def summary(task, row):
-        return validate_columns.read_summary(run_dir(task)) if row["outcome"] == "ok" else {}
 
-    table, lines, comparisons = [], [], []
-    for scene, base_row in zip(scenes, base):
-        base_summary = (validate_columns.read_summary(base_dirs[scene])
-                        if base_row["outcome"] == "ok" else {})
-        runs = [("base", base_row["outcome"], base_summary, base_dirs[scene])] + [
-            (os.path.basename(task[1]), row["outcome"], summary(task, row), run_dir(task))
-            for task, row in zip(perturbed, rows) if name_of(task[0]) == name_of(scene)]
-        table += scene_rows(scene, runs)
-        lines.append(spread_line(scene, runs))
-        if args.compare:
-            comparisons.append(comparison_line(scene, runs,
-                                               ensemble(args.out, args.compare, scene),
-                                               args.compare))
+def collected_runs(args, scene, base_row, base_dir, tasks, rows):
+    """[(run name, outcome, summary, run directory)] of a scene, base first."""
+    def summary(directory, outcome):
+        return validate_columns.read_summary(directory) if outcome == "ok" else {}
 
-    command = " ".join(["contrib/perturbation_study.py"] +
-                       ["--set '%s'" % o for o in args.overrides] +
-                       ["--preset " + os.path.relpath(p, ROOT) for p in presets] +
-                       ["--label " + args.label] +
-                       (["--runs " + args.runs] if len(perturbations) < len(PERTURBATIONS)
-                        else []) +
-                       (["--base-run '%s'" % os.path.relpath(args.base_run, ROOT)]
-                        if args.base_run else []) +
-                       (["--compare " + args.compare] if args.compare else []) +
-                       ["--jobs %d" % args.jobs,
-                        "--build " + args.build, "--out " + args.out] +
-                       [os.path.relpath(s, ROOT) for s in scenes])
+    runs = [("base", base_row["outcome"], summary(base_dir, base_row["outcome"]), base_dir)]
+    for task, row in zip(tasks, rows):
+        if name_of(task[0]) == name_of(scene):
+            directory = os.path.join(args.out, task[1], name_of(task[0]))
+            runs.append((os.path.basename(task[1]), row["outcome"],
+                         summary(directory, row["outcome"]), directory))
+    return runs
+
+
+def command_line(args):
+    """The command that makes the document, for its first line."""
+    return " ".join(["contrib/perturbation_study.py"] +
+                    ["--set '%s'" % o for o in args.overrides] +
+                    ["--preset " + os.path.relpath(p, ROOT) for p in args.preset] +
+                    ["--label " + args.label] +
+                    (["--runs " + args.runs] if len(args.perturbations) < len(PERTURBATIONS)
+                     else []) +
+                    (["--base-run '%s'" % os.path.relpath(args.base_run, ROOT)]
+                     if args.base_run else []) +
+                    (["--compare " + args.compare] if args.compare else []) +
+                    ["--jobs %d" % args.jobs,
+                     "--build " + args.build, "--out " + args.out] +
+                    [os.path.relpath(s, ROOT) for s in args.scenes])
+
+
+def document_lines(args, table, lines, comparisons):
     document = ["# Round-off perturbations of the deposit", "",
-                "Written by `%s`, one thread per run (%s)." % (command, machine()), "",
+                "Written by `%s`, one thread per run (%s)." % (command_line(args), machine()),
+                "",
                 "Runs: base (%s), %s." % (
                     "the run in --base-run" if args.base_run else "as given",
-                    ", ".join(DESCRIPTIONS[p[0]] for p in perturbations)), "",
+                    ", ".join(DESCRIPTIONS[p[0]] for p in args.perturbations)), "",
                 "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     document += ["| " + " | ".join(str(r[c]) for c in COLUMNS) + " |" for r in table]
     document += ["", "Range over the runs (spread = (max - min) / mean):", ""] + lines
@@ -271,10 +282,28 @@ def main():
                      "of every pair of single runs):" % args.compare, ""] + comparisons
     for note in args.note:
         document += ["", note]
-    lines += comparisons
-    validate_columns.write_document(document, args.output)
+    return document
+
+
+def main():
+    args = parse_arguments()
+    base, base_dirs, inputs = base_runs(args)
+    tasks, rows = perturbed_runs(args, base_dirs, inputs)
+
+    table, lines, comparisons = [], [], []
+    for scene, base_row in zip(args.scenes, base):
+        runs = collected_runs(args, scene, base_row, base_dirs[scene], tasks, rows)
+        table += scene_rows(scene, runs)
+        lines.append(spread_line(scene, runs))
+        if args.compare:
+            comparisons.append(comparison_line(scene, runs,
+                                               ensemble(args.out, args.compare, scene),
+                                               args.compare))
+
+    validate_columns.write_document(document_lines(args, table, lines, comparisons),
+                                    args.output)
     validate_columns.write_csv(table, os.path.splitext(args.output)[0] + ".csv", COLUMNS)
-    print("\n".join(lines))
+    print("\n".join(lines + comparisons))
     return 0 if validate_columns.all_ran(table) else 1
 
 
