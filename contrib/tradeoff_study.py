@@ -18,6 +18,7 @@ knob varied (one at a time), also a PNG of its runs' final deposit surfaces.
 Usage: contrib/tradeoff_study.py SCENE.prm [--jobs N] [--build DIR] [--out DIR]
            [--spacings 3e-3,1.5e-3,0.75e-3] [--extra-spacings 0.75e-3] [--quick]
            [--vary KNOB,...] [--reference-from-varied] [--values KNOB=V1,V2,...]
+           [--collect-only]
 --quick: a coarse demonstration grid (spacings 5 and 3 mm) that runs in minutes.
 --vary: vary only the named knobs (with the base point and the reference run);
 the table and figure then get the knob names as a suffix (and "_full" with
@@ -26,6 +27,8 @@ knobs (with --vary h, the finest spacing at the base point's dt_max and
 tolerance). --values dt_max=4e-4,2e-4: the grid takes only those values of
 the knob (with --grid full, to keep the product affordable); the reference
 stays the finest of the knob's values, so it is run in addition.
+--collect-only: tabulate the runs that exist (and draw the figures), run
+nothing; the others are listed as not run.
 """
 import argparse
 import csv
@@ -205,7 +208,7 @@ def parse_grid_values(options, all_knobs, vary):
     return grid_values
 
 
-def main():
+def parse_arguments():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scene")
     parser.add_argument("--jobs", type=int, default=os.cpu_count())
@@ -227,39 +230,60 @@ def main():
                         help="the reference run refines only the varied knobs among spacing, "
                              "dt_max and tolerance (e.g. --vary h: the finest spacing at the "
                              "base point's dt_max and tolerance)")
-    args = parser.parse_args()
+    parser.add_argument("--collect-only", action="store_true",
+                        help="tabulate the runs that exist, run nothing")
+    return parser.parse_args()
 
-    spacings = ["5e-3", "3e-3"] if args.quick else args.spacings.split(",")
-    all_knobs = knobs(spacings, args.quick)
-    vary = [k for k in args.vary.split(",") if k]
-    unknown = [k for k in vary if k not in [name for name, _, _, _ in all_knobs]]
-    if unknown:
-        sys.exit("--vary: unknown knob(s) %s; known: %s" % (
-            ", ".join(unknown), ", ".join(name for name, _, _, _ in all_knobs)))
-    grid_values = parse_grid_values(args.values, all_knobs, vary)
-    points, finest = grid(all_knobs, args.grid == "full", vary or None,
-                          args.reference_from_varied, grid_values)
-    suffix = (("_quick" if args.quick else "") + "".join("_" + k for k in sorted(vary)) +
-              ("_full" if args.grid == "full" else ""))
-    points += [dict(base_point(all_knobs), h=h) for h in args.extra_spacings.split(",") if h]
-    entries = {name: entry for name, entry, _, _ in all_knobs}
-    scene_name = os.path.splitext(os.path.basename(args.scene))[0]
-    out = os.path.join(args.out, scene_name)
 
-    # All points in one pool, so that --jobs runs go at a time.
-    tasks = [(args.scene, label(point), ["%s=%s" % (entries[k], v) for k, v in point.items()], ())
-             for point in points]
-    rows = validate_columns.run_many(tasks, args.jobs, args.build, out)
-    reference = os.path.join(out, label(finest), scene_name)
+class Study:
+    """The grid of one invocation: its knobs, points and names."""
 
+    def __init__(self, args):
+        self.spacings = ["5e-3", "3e-3"] if args.quick else args.spacings.split(",")
+        self.all_knobs = knobs(self.spacings, args.quick)
+        self.knob_names = [name for name, _, _, _ in self.all_knobs]
+        self.vary = [k for k in args.vary.split(",") if k]
+        unknown = [k for k in self.vary if k not in self.knob_names]
+        if unknown:
+            sys.exit("--vary: unknown knob(s) %s; known: %s" % (
+                ", ".join(unknown), ", ".join(self.knob_names)))
+        grid_values = parse_grid_values(args.values, self.all_knobs, self.vary)
+        self.points, self.finest = grid(self.all_knobs, args.grid == "full", self.vary or None,
+                                        args.reference_from_varied, grid_values)
+        self.points += [dict(base_point(self.all_knobs), h=h)
+                        for h in args.extra_spacings.split(",") if h]
+        self.entries = {name: entry for name, entry, _, _ in self.all_knobs}
+        self.suffix = (("_quick" if args.quick else "") +
+                       "".join("_" + k for k in sorted(self.vary)) +
+                       ("_full" if args.grid == "full" else ""))
+        self.scene_name = os.path.splitext(os.path.basename(args.scene))[0]
+        self.out = os.path.join(args.out, self.scene_name)
+
+    def run_dir(self, point):
+        return os.path.join(self.out, label(point), self.scene_name)
+
+
+def run_points(args, study):
+    """Run every point (all in one pool, so that --jobs runs go at a time);
+    return their validate_columns rows."""
+    tasks = [(args.scene, label(point),
+              ["%s=%s" % (study.entries[k], v) for k, v in point.items()], ())
+             for point in study.points]
+    return validate_columns.run_many(tasks, args.jobs, args.build, study.out,
+                                     collect_only=args.collect_only)
+
+
+def table_rows(study, rows):
+    """(table, run directories, failed points) of the finished runs; the
+    profile difference is to the reference run."""
+    reference = study.run_dir(study.finest)
     table, run_dirs, failed = [], [], []
-    for point, row in zip(points, rows):
+    for point, row in zip(study.points, rows):
         if row["outcome"] != "ok":
             failed.append((point, row["outcome"]))
             continue
-        run = os.path.join(out, row["label"], scene_name)
+        run = study.run_dir(point)
         run_dirs.append(run)
-        error = row["l_inf_error_pct"]
         table.append(dict(point, wall_time_s=row["wall_time_s"], steps=row["steps"],
                           step_cuts=row["step_cuts"],
                           nonlinear_iterations=row["nonlinear_iterations"],
@@ -267,20 +291,16 @@ def main():
                           profile_difference_mm="%.2f" % (
                               1e3 * mesh_study.surface_difference(run, reference)),
                           volume_change_pct=row["volume_change_pct"],
-                          l_inf_error_pct=error, h_inf_error_pct=row["h_inf_error_pct"],
-                          reference="yes" if point == finest else ""))
-    columns = list(table[0].keys()) if table else []
-    with open(os.path.join(out, "tradeoff.csv"), "w", newline="") as f:
-        writer = csv.DictWriter(f, columns)
-        writer.writeheader()
-        writer.writerows(table)
+                          l_inf_error_pct=row["l_inf_error_pct"],
+                          h_inf_error_pct=row["h_inf_error_pct"],
+                          reference="yes" if point == study.finest else ""))
+    return table, run_dirs, failed
 
-    # Error: the profile difference to the reference run (the measurement has
-    # only two numbers and its own scatter).
-    cost_error = [(float(r["wall_time_s"]), float(r["profile_difference_mm"])) for r in table]
-    front = pareto(cost_error)
-    # The reference run (difference 0 by definition) is drawn as a vertical
-    # line at its wall time, not as a point on the logarithmic axis.
+
+def plot_front(table, cost_error, front, scene_name, png):
+    """Wall time against the profile difference, the Pareto front marked.
+    The reference run (difference 0 by definition) is drawn as a vertical
+    line at its wall time, not as a point on the logarithmic axis."""
     figure, axes = plt.subplots(figsize=(6, 4))
     others = [(t, e) for (t, e), r in zip(cost_error, table) if r["reference"] != "yes"]
     axes.loglog([t for t, _ in others], [max(e, 1e-3) for _, e in others], "o", ms=4)
@@ -297,51 +317,77 @@ def main():
     axes.grid(alpha=0.3, which="both")
     axes.legend()
     figure.tight_layout()
-    png = os.path.join(ROOT, "doc", "figures", "tradeoff_%s%s.png" % (scene_name, suffix))
     os.makedirs(os.path.dirname(png), exist_ok=True)
     figure.savefig(png, dpi=120)
 
-    # One knob varied: its runs' final surfaces overlaid, finest value last.
-    profiles_png = None
-    if len(vary) == 1 and args.grid != "full" and table:
-        knob = vary[0]
-        runs = sorted(zip(table, run_dirs),
-                      key=lambda run: -float(run[0][knob]) if is_number(run[0][knob]) else 0)
-        curves = [("%s = %s" % (knob, r[knob]), run_dir) for r, run_dir in runs]
-        profiles_png = os.path.join(ROOT, "doc", "figures",
-                                    "tradeoff_%s%s_profiles.png" % (scene_name, suffix))
-        mesh_study.plot_profiles(curves, profiles_png,
-                                 "%s, final deposit surfaces" % scene_name)
 
-    md = os.path.join(ROOT, "doc", "tradeoff_%s%s.md" % (scene_name, suffix))
-    lines = ["# Speed-accuracy trade: %s%s" % (scene_name, " (quick grid)" if args.quick else ""), "",
-             "Written by `contrib/tradeoff_study.py %s%s%s%s%s%s%s%s`. %s; the reference is the "
-             "finest run of the grid%s%s%s. Pareto "
-             "front (wall time against profile difference) marked with *. Figure: `%s`.%s "
-             "Machine: %s." % (
-                 os.path.relpath(args.scene, ROOT), " --quick" if args.quick else "",
-                 "" if args.quick else " --spacings " + args.spacings,
-                 " --extra-spacings " + args.extra_spacings if args.extra_spacings else "",
-                 " --vary " + args.vary if vary else "",
-                 " --grid full" if args.grid == "full" else "",
-                 " --reference-from-varied" if args.reference_from_varied else "",
-                 "".join(" --values " + v for v in args.values),
-                 "Every combination of the varied knobs' values, the others at the base point"
-                 if args.grid == "full" else "One knob varied at a time around the base point",
-                 " (the extra spacings are not part of it)" if args.extra_spacings else "",
-                 " in the varied knobs (the others at the base point)"
-                 if args.reference_from_varied else "",
-                 " (with --values: at the smallest spacing, dt_max and tolerance of the knobs, "
-                 "outside the values that the grid takes)" if args.values else "",
-                 os.path.relpath(png, ROOT),
-                 " Final deposit surfaces: `%s`." % os.path.relpath(profiles_png, ROOT)
-                 if profiles_png else "", machine()), "",
+def plot_varied_profiles(study, table, run_dirs):
+    """One knob varied: its runs' final surfaces overlaid, finest value
+    last. Returns the PNG's path."""
+    knob = study.vary[0]
+    runs = sorted(zip(table, run_dirs),
+                  key=lambda run: -float(run[0][knob]) if is_number(run[0][knob]) else 0)
+    curves = [("%s = %s" % (knob, r[knob]), run_dir) for r, run_dir in runs]
+    png = os.path.join(ROOT, "doc", "figures",
+                       "tradeoff_%s%s_profiles.png" % (study.scene_name, study.suffix))
+    mesh_study.plot_profiles(curves, png, "%s, final deposit surfaces" % study.scene_name)
+    return png
+
+
+def description(args, study, png, profiles_png):
+    """The document's paragraph on how it was made."""
+    return ("Written by `contrib/tradeoff_study.py %s%s%s%s%s%s%s%s`. %s; the reference is the "
+            "finest run of the grid%s%s%s. Pareto "
+            "front (wall time against profile difference) marked with *. Figure: `%s`.%s "
+            "Machine: %s." % (
+                os.path.relpath(args.scene, ROOT), " --quick" if args.quick else "",
+                "" if args.quick else " --spacings " + args.spacings,
+                " --extra-spacings " + args.extra_spacings if args.extra_spacings else "",
+                " --vary " + args.vary if study.vary else "",
+                " --grid full" if args.grid == "full" else "",
+                " --reference-from-varied" if args.reference_from_varied else "",
+                "".join(" --values " + v for v in args.values),
+                "Every combination of the varied knobs' values, the others at the base point"
+                if args.grid == "full" else "One knob varied at a time around the base point",
+                " (the extra spacings are not part of it)" if args.extra_spacings else "",
+                " in the varied knobs (the others at the base point)"
+                if args.reference_from_varied else "",
+                " (with --values: at the smallest spacing, dt_max and tolerance of the knobs, "
+                "outside the values that the grid takes)" if args.values else "",
+                os.path.relpath(png, ROOT),
+                " Final deposit surfaces: `%s`." % os.path.relpath(profiles_png, ROOT)
+                if profiles_png else "", machine()))
+
+
+def main():
+    args = parse_arguments()
+    study = Study(args)
+    table, run_dirs, failed = table_rows(study, run_points(args, study))
+    columns = list(table[0].keys()) if table else []
+    with open(os.path.join(study.out, "tradeoff.csv"), "w", newline="") as f:
+        writer = csv.DictWriter(f, columns)
+        writer.writeheader()
+        writer.writerows(table)
+
+    # Error: the profile difference to the reference run (the measurement has
+    # only two numbers and its own scatter).
+    cost_error = [(float(r["wall_time_s"]), float(r["profile_difference_mm"])) for r in table]
+    front = pareto(cost_error)
+    png = os.path.join(ROOT, "doc", "figures",
+                       "tradeoff_%s%s.png" % (study.scene_name, study.suffix))
+    plot_front(table, cost_error, front, study.scene_name, png)
+    profiles_png = (plot_varied_profiles(study, table, run_dirs)
+                    if len(study.vary) == 1 and args.grid != "full" and table else None)
+
+    md = os.path.join(ROOT, "doc", "tradeoff_%s%s.md" % (study.scene_name, study.suffix))
+    lines = ["# Speed-accuracy trade: %s%s" % (study.scene_name,
+                                               " (quick grid)" if args.quick else ""), "",
+             description(args, study, png, profiles_png), "",
              "| " + " | ".join(columns) + " | front |", "|" + "---|" * (len(columns) + 1)]
     for i, r in enumerate(table):
         lines.append("| " + " | ".join(str(r[c]) for c in columns) + " | %s |" %
                      ("*" if i in front else ""))
-    knob_names = [name for name, _, _, _ in all_knobs]
-    lines += observed_orders(table, run_dirs, knob_names, vary or knob_names)
+    lines += observed_orders(table, run_dirs, study.knob_names, study.vary or study.knob_names)
     if failed:
         lines += ["", "Runs that did not reach their end (not in the table or the figure):", ""]
         lines += ["- %s: %s" % (", ".join("%s = %s" % kv for kv in sorted(point.items())), outcome)
