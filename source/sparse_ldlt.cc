@@ -330,6 +330,49 @@ namespace PFEM
         *std::min_element(load.begin(), load.end()) += w;
       return *std::max_element(load.begin(), load.end());
     }
+
+
+    /// Dense LDL^T of the m x ns panel of the front F, right-looking,
+    /// column by column: L11, D and L21 in place, and W = L21 D (column k of
+    /// the panel before its division by d_k) for the update F22 - L21 W^T.
+    void
+    factorize_panel(MatrixMap &F, MatrixMap &W, const int ns)
+    {
+      const int m  = F.rows();
+      const int nu = m - ns;
+      for (int k = 0; k < ns; ++k)
+        {
+          const double d = F(k, k);
+          if (!(std::isfinite(d) && d != 0.))
+            throw std::runtime_error("zero or non-finite pivot in the LDL^T factorisation");
+          for (int j = k + 1; j < ns; ++j)
+            {
+              const double l = F(j, k) / d;
+              F.col(j).segment(j, m - j) -= l * F.col(k).segment(j, m - j);
+            }
+          if (nu > 0)
+            W.col(k) = F.col(k).tail(nu);
+          F.col(k).segment(k + 1, m - k - 1) /= d;
+        }
+    }
+
+
+    /// F22 -= L21 W^T (lower triangle). Column by column (matrix-vector
+    /// products), which takes fewer instructions than Eigen's triangular
+    /// matrix product on most fronts, or as one blocked product (fronts
+    /// with at least blocked_update_rows rows below the pivots).
+    void
+    update_front(MatrixMap &F, const MatrixMap &W, const int ns, const bool blocked)
+    {
+      const int  nu  = F.rows() - ns;
+      const auto L21 = F.bottomLeftCorner(nu, ns);
+      auto       F22 = F.bottomRightCorner(nu, nu);
+      if (blocked)
+        F22.triangularView<Eigen::Lower>() -= L21 * W.transpose();
+      else
+        for (int c = 0; c < nu; ++c)
+          F22.col(c).tail(nu - c).noalias() -= L21.bottomRows(nu - c) * W.row(c).transpose();
+    }
   } // namespace
 
 
@@ -666,17 +709,34 @@ namespace PFEM
   void
   SparseLDLT::factorize_supernode(const int s, const double *value, Workspace &workspace)
   {
-    std::vector<double> &front         = workspace.front;
-    std::vector<double> &update_values = workspace.update_values;
-    std::size_t         &value_top     = workspace.value_top;
+    const int ns = first_column[s + 1] - first_column[s];
+    const int m  = row_start[s + 1] - row_start[s];
+    const int nu = m - ns;
 
-    const int first = first_column[s];
-    const int ns    = first_column[s + 1] - first;
-    const int m     = row_start[s + 1] - row_start[s];
-    const int nu    = m - ns;
+    assemble_front(s, value, workspace);
+    MatrixMap F(workspace.front.data(), m, m, Eigen::OuterStride<>(m));
+    MatrixMap W(workspace.block.data(), nu, ns, Eigen::OuterStride<>(std::max(nu, 1)));
+    factorize_panel(F, W, ns);
+    if (nu > 0)
+      {
+        update_front(F, W, ns, nu >= blocked_update_rows);
+        keep_update(s, workspace);
+      }
+    MatrixMap(factor.data() + factor_start[s], m, ns, Eigen::OuterStride<>(m)) = F.leftCols(ns);
+  }
 
-    // The front: this supernode's columns of A plus its children's updates,
-    // the last child's first (as they come off the stack).
+
+  // The front: this supernode's columns of A plus its children's updates,
+  // the last child's first (as they come off the stack).
+  void
+  SparseLDLT::assemble_front(const int s, const double *value, Workspace &workspace)
+  {
+    std::vector<double> &front = workspace.front;
+    const int            first = first_column[s];
+    const int            ns    = first_column[s + 1] - first;
+    const int            m     = row_start[s + 1] - row_start[s];
+    const int            nu    = m - ns;
+
     MatrixMap F(front.data(), m, m, Eigen::OuterStride<>(m));
     for (int c = 0; c < ns; ++c)
       F.col(c).tail(m - c).setZero();
@@ -692,8 +752,8 @@ namespace PFEM
           U = kept_values.data() + kept_start[c];
         else
           {
-            value_top -= std::size_t(size) * size;
-            U = update_values.data() + value_top;
+            workspace.value_top -= std::size_t(size) * size;
+            U = workspace.update_values.data() + workspace.value_top;
           }
         const int *position = position_in_parent.data() + row_start[c + 1] - size;
         for (int a = 0; a < size; ++a)
@@ -703,56 +763,33 @@ namespace PFEM
               column[position[b]] += U[a * size + b];
           }
       }
+  }
 
-    // Dense LDL^T of the m x ns panel, right-looking, column by column:
-    // L11, D and L21 in place, and W = L21 D (column k of the panel
-    // before its division by d_k) for the update F22 - L21 W^T. On most
-    // fronts that update goes column by column too (matrix-vector
-    // products), which takes fewer instructions than Eigen's triangular
-    // solve and triangular matrix product; on fronts with at least
-    // blocked_update_rows rows below the pivots it is one blocked
-    // product.
-    MatrixMap W(workspace.block.data(), nu, ns, Eigen::OuterStride<>(std::max(nu, 1)));
-    for (int k = 0; k < ns; ++k)
+
+  // The update matrix of supernode s (the lower triangle of the front's
+  // F22, by columns): on its thread's stack, or in kept_values.
+  void
+  SparseLDLT::keep_update(const int s, Workspace &workspace)
+  {
+    const int ns = first_column[s + 1] - first_column[s];
+    const int m  = row_start[s + 1] - row_start[s];
+    const int nu = m - ns;
+
+    double *U;
+    if (role[s] != Role::in_subtree)
+      U = kept_values.data() + kept_start[s];
+    else
       {
-        const double d = F(k, k);
-        if (!(std::isfinite(d) && d != 0.))
-          throw std::runtime_error("zero or non-finite pivot in the LDL^T factorisation");
-        for (int j = k + 1; j < ns; ++j)
-          {
-            const double l = F(j, k) / d;
-            F.col(j).segment(j, m - j) -= l * F.col(k).segment(j, m - j);
-          }
-        if (nu > 0)
-          W.col(k) = F.col(k).tail(nu);
-        F.col(k).segment(k + 1, m - k - 1) /= d;
+        std::vector<double> &update_values = workspace.update_values;
+        std::size_t         &value_top     = workspace.value_top;
+        if (update_values.size() < value_top + std::size_t(nu) * nu)
+          update_values.resize(2 * (value_top + std::size_t(nu) * nu));
+        U = update_values.data() + value_top;
+        value_top += std::size_t(nu) * nu;
       }
-    if (nu > 0)
-      {
-        const auto L21 = F.bottomLeftCorner(nu, ns);
-        auto       F22 = F.bottomRightCorner(nu, nu);
-        if (nu >= blocked_update_rows)
-          F22.triangularView<Eigen::Lower>() -= L21 * W.transpose();
-        else
-          for (int c = 0; c < nu; ++c)
-            F22.col(c).tail(nu - c).noalias() -= L21.bottomRows(nu - c) * W.row(c).transpose();
-
-        // Keep the update matrix (lower triangle, by columns).
-        double *U;
-        if (role[s] != Role::in_subtree)
-          U = kept_values.data() + kept_start[s];
-        else
-          {
-            if (update_values.size() < value_top + std::size_t(nu) * nu)
-              update_values.resize(2 * (value_top + std::size_t(nu) * nu));
-            U = update_values.data() + value_top;
-            value_top += std::size_t(nu) * nu;
-          }
-        for (int a = 0; a < nu; ++a)
-          std::copy(&F(ns + a, ns + a), &F(ns + a, ns + a) + (nu - a), U + a * nu + a);
-      }
-
-    MatrixMap(factor.data() + factor_start[s], m, ns, Eigen::OuterStride<>(m)) = F.leftCols(ns);
+    const double *F22 = workspace.front.data() + std::size_t(ns) * m + ns;
+    for (int a = 0; a < nu; ++a)
+      std::copy(F22 + std::size_t(a) * m + a, F22 + std::size_t(a) * m + nu, U + a * nu + a);
   }
 
 

@@ -185,6 +185,10 @@ namespace PFEM
 
     void
     factorize_supernode(int s, const double *value, Workspace &workspace);
+    void
+    assemble_front(int s, const double *value, Workspace &workspace);
+    void
+    keep_update(int s, Workspace &workspace);
   };
 
 
