@@ -485,17 +485,15 @@ namespace PFEM
     position_in_parent.assign(rows.size(), 0);
     for (int s = 0; s < n_supernodes; ++s)
       {
-        const int m = row_start[s + 1] - row_start[s];
+        const int m = front_size(s);
         for (int t = 0; t < m; ++t)
           position_in_front[rows[row_start[s] + t]] = t;
-        for (int c = 0; c < first_column[s + 1] - first_column[s]; ++c)
+        for (int c = 0; c < pivot_count(s); ++c)
           for (int e = lower_start[first_column[s] + c]; e < lower_start[first_column[s] + c + 1];
                ++e)
             front_index[e] = c * m + position_in_front[lower_row[e]];
         for (const int child : child_lists[s])
-          for (int e = row_start[child] + (first_column[child + 1] - first_column[child]);
-               e < row_start[child + 1];
-               ++e)
+          for (int e = row_start[child] + pivot_count(child); e < row_start[child + 1]; ++e)
             position_in_parent[e] = position_in_front[rows[e]];
       }
   }
@@ -523,8 +521,8 @@ namespace PFEM
     std::vector<double> work(n_supernodes);
     for (int s = 0; s < n_supernodes; ++s)
       {
-        const double ns = first_column[s + 1] - first_column[s];
-        const double m  = row_start[s + 1] - row_start[s];
+        const double ns = pivot_count(s);
+        const double m  = front_size(s);
         work[s]         = ns * (ns * m + (m - ns) * (m - ns)) / 2. + m * m / 2.;
       }
     return work;
@@ -551,8 +549,8 @@ namespace PFEM
 
     std::vector<int>          parent;
     const std::vector<double> subtree_work = work_of_subtrees(work, parent);
-    const double best_time = choose_subtrees(work, subtree_work, parent);
-    thread_speedup = std::accumulate(work.begin(), work.end(), 0.) / best_time;
+    const double total_work = std::accumulate(work.begin(), work.end(), 0.);
+    thread_speedup = total_work / choose_subtrees(work, subtree_work, parent, total_work);
     if (subtree_roots.empty() || thread_speedup < 1.05)
       {
         subtree_roots.clear();
@@ -593,14 +591,15 @@ namespace PFEM
   double
   SparseLDLT::choose_subtrees(const std::vector<double> &work,
                               const std::vector<double> &subtree_work,
-                              const std::vector<int>    &parent)
+                              const std::vector<int>    &parent,
+                              const double               total_work)
   {
     std::vector<int> candidates, above;
     for (unsigned int s = 0; s < work.size(); ++s)
       if (parent[s] == -1)
         candidates.push_back(s);
     double above_work = 0.;
-    double best_time  = std::accumulate(work.begin(), work.end(), 0.);
+    double best_time  = total_work;
     for (;;)
       {
         const double time = busiest_thread_work(candidates, subtree_work, threads) + above_work;
@@ -709,9 +708,9 @@ namespace PFEM
   void
   SparseLDLT::factorize_supernode(const int s, const double *value, Workspace &workspace)
   {
-    const int ns = first_column[s + 1] - first_column[s];
-    const int m  = row_start[s + 1] - row_start[s];
-    const int nu = m - ns;
+    const int ns = pivot_count(s);
+    const int m  = front_size(s);
+    const int nu = update_size(s);
 
     assemble_front(s, value, workspace);
     MatrixMap F(workspace.front.data(), m, m, Eigen::OuterStride<>(m));
@@ -733,9 +732,9 @@ namespace PFEM
   {
     std::vector<double> &front = workspace.front;
     const int            first = first_column[s];
-    const int            ns    = first_column[s + 1] - first;
-    const int            m     = row_start[s + 1] - row_start[s];
-    const int            nu    = m - ns;
+    const int            ns    = pivot_count(s);
+    const int            m     = front_size(s);
+    const int            nu    = update_size(s);
 
     MatrixMap F(front.data(), m, m, Eigen::OuterStride<>(m));
     for (int c = 0; c < ns; ++c)
@@ -771,9 +770,9 @@ namespace PFEM
   void
   SparseLDLT::keep_update(const int s, Workspace &workspace)
   {
-    const int ns = first_column[s + 1] - first_column[s];
-    const int m  = row_start[s + 1] - row_start[s];
-    const int nu = m - ns;
+    const int ns = pivot_count(s);
+    const int m  = front_size(s);
+    const int nu = update_size(s);
 
     double *U;
     if (role[s] != Role::in_subtree)

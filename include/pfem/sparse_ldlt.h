@@ -134,12 +134,27 @@ namespace PFEM
     std::vector<double>              kept_values;
     double                           thread_speedup = 1.;
 
+    /// Pivots (columns of L) of supernode s.
+    int
+    pivot_count(const int s) const
+    {
+      return first_column[s + 1] - first_column[s];
+    }
+
+    /// Rows of supernode s, pivots included: its front is
+    /// front_size(s) x front_size(s).
+    int
+    front_size(const int s) const
+    {
+      return row_start[s + 1] - row_start[s];
+    }
+
     /// Rows of supernode s below its pivots: its update matrix is
     /// update_size(s) x update_size(s).
     int
     update_size(const int s) const
     {
-      return (row_start[s + 1] - row_start[s]) - (first_column[s + 1] - first_column[s]);
+      return front_size(s) - pivot_count(s);
     }
 
     // The parts of analyze() that set members, in the order it calls them.
@@ -179,7 +194,8 @@ namespace PFEM
     double
     choose_subtrees(const std::vector<double> &work,
                     const std::vector<double> &subtree_work,
-                    const std::vector<int>    &parent);
+                    const std::vector<int>    &parent,
+                    const double               total_work);
     void
     assign_roles(const std::vector<double> &subtree_work);
 
