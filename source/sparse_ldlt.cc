@@ -443,9 +443,8 @@ namespace PFEM
           for (int j = group_first[below[e]]; j < group_first[below[e] + 1]; ++j)
             rows.push_back(j);
         row_start.push_back(rows.size());
-        const std::size_t m = row_start[s + 1] - row_start[s];
-        factor_start.push_back(factor_start.back() +
-                               m * (first_column[s + 1] - first_column[s]));
+        const std::size_t m = front_size(s);
+        factor_start.push_back(factor_start.back() + m * pivot_count(s));
         largest_front = std::max(largest_front, m);
       }
     return largest_front;
@@ -804,8 +803,8 @@ namespace PFEM
     // L y = b, supernode by supernode.
     for (int s = 0; s < n_supernodes; ++s)
       {
-        const int  first = first_column[s], ns = first_column[s + 1] - first;
-        const int  m   = row_start[s + 1] - row_start[s];
+        const int  first = first_column[s], ns = pivot_count(s);
+        const int  m   = front_size(s);
         const int *row = rows.data() + row_start[s];
         const Eigen::Map<const Eigen::MatrixXd> L(factor.data() + factor_start[s], m, ns);
         auto ys = y.segment(first, ns);
@@ -817,15 +816,15 @@ namespace PFEM
     // D z = y.
     for (int s = 0; s < n_supernodes; ++s)
       {
-        const int m = row_start[s + 1] - row_start[s];
-        for (int c = 0; c < first_column[s + 1] - first_column[s]; ++c)
+        const int m = front_size(s);
+        for (int c = 0; c < pivot_count(s); ++c)
           y[first_column[s] + c] /= factor[factor_start[s] + std::size_t(c) * m + c];
       }
     // L^T x = z, backwards.
     for (int s = n_supernodes - 1; s >= 0; --s)
       {
-        const int  first = first_column[s], ns = first_column[s + 1] - first;
-        const int  m   = row_start[s + 1] - row_start[s];
+        const int  first = first_column[s], ns = pivot_count(s);
+        const int  m   = front_size(s);
         const int *row = rows.data() + row_start[s];
         const Eigen::Map<const Eigen::MatrixXd> L(factor.data() + factor_start[s], m, ns);
         gathered.resize(m - ns);
@@ -847,8 +846,8 @@ namespace PFEM
     std::size_t entries = 0;
     for (std::size_t s = 0; s + 1 < first_column.size(); ++s)
       {
-        const std::size_t ns = first_column[s + 1] - first_column[s];
-        const std::size_t m  = row_start[s + 1] - row_start[s];
+        const std::size_t ns = pivot_count(s);
+        const std::size_t m  = front_size(s);
         entries += ns * (ns + 1) / 2 + (m - ns) * ns;
       }
     return entries;
