@@ -785,9 +785,9 @@ namespace PFEM
         U = update_values.data() + value_top;
         value_top += std::size_t(nu) * nu;
       }
-    const double *F22 = workspace.front.data() + std::size_t(ns) * m + ns;
+    const MatrixMap F(workspace.front.data(), m, m, Eigen::OuterStride<>(m));
     for (int a = 0; a < nu; ++a)
-      std::copy(F22 + std::size_t(a) * m + a, F22 + std::size_t(a) * m + nu, U + a * nu + a);
+      std::copy(&F(ns + a, ns + a), &F(ns + a, ns + a) + (nu - a), U + a * nu + a);
   }
 
 
