@@ -2068,6 +2068,23 @@ namespace PFEM
 
 
   template <int dim>
+  double
+  FlowSolver<dim>::rms_velocity(const Vector<double> &values) const
+  {
+    double       norm_squared = 0.;
+    unsigned int n_velocity   = 0;
+    for (unsigned int i = 0; i < values.size(); ++i)
+      if (is_velocity_dof[i])
+        {
+          norm_squared += values[i] * values[i];
+          ++n_velocity;
+        }
+    return n_velocity > 0 ? std::sqrt(norm_squared / n_velocity) : 0.;
+  }
+
+
+
+  template <int dim>
   std::optional<TimerOutput::Scope>
   FlowSolver<dim>::timer_scope(const std::string &section)
   {
@@ -2147,6 +2164,7 @@ namespace PFEM
       rheology.is_linear() ? 1 :
                              std::max(1u, parameters.max_nonlinear_iterations);
     Vector<double> old_values;
+    double         last_rms_velocity = 0.; // of the iterate last tested
     std::optional<AndersonAcceleration> anderson;
     if (parameters.anderson_acceleration)
       anderson.emplace(parameters.anderson_depth, is_velocity_dof);
@@ -2162,6 +2180,7 @@ namespace PFEM
         current_values = solution;
         report.relative_change =
           relative_velocity_change(old_values, current_values);
+        last_rms_velocity = rms_velocity(current_values);
         if (rheology.is_linear() ||
             report.relative_change <= parameters.nonlinear_tolerance)
           {
@@ -2176,7 +2195,8 @@ namespace PFEM
     text << (anderson ? "Anderson-accelerated " : "")
          << "Picard iteration did not converge in " << max_iterations
          << " iterations (relative velocity change " << report.relative_change
-         << " > " << parameters.nonlinear_tolerance << ")";
+         << " > " << parameters.nonlinear_tolerance << ", RMS velocity "
+         << last_rms_velocity << " m/s)";
     report.failure = text.str();
     return report;
   }

@@ -478,6 +478,11 @@ namespace PFEM
     relative_velocity_change(const Vector<double> &old_values,
                              const Vector<double> &new_values) const;
 
+    /// RMS value of the velocity DoFs (what Flow
+    /// solver/Nonlinear velocity scale is compared with).
+    double
+    rms_velocity(const Vector<double> &values) const;
+
     const Parameters::FlowSolver &parameters;
     const Rheology               &rheology;
     FlowProblem<dim>              problem;
