@@ -8,7 +8,10 @@ step cuts, nonlinear iterations counting those of the failed attempts (read
 from the run's log), and the time reached.
 
 Usage: contrib/startup_study.py SCENE.prm [--spacing 0.75e-3] [--steps 12]
-           [--jobs N] [--build DIR] [--out DIR]
+           [--variants 0,7] [--jobs N] [--build DIR] [--out DIR]
+
+--variants picks variants by their index in VARIANTS (default: all; 0 is
+the base point).
 """
 import argparse
 import os
@@ -34,6 +37,8 @@ VARIANTS = [
     ("Direct solver package = Eigen_LDLT (Supernodal_LDLT)",
      ["Flow solver/Direct solver package=Eigen_LDLT"]),
     ("Nonlinear velocity scale = 1e-2 m/s (0)", ["Flow solver/Nonlinear velocity scale=1e-2"]),
+    ("Nonlinear velocity scale = 1e-3 m/s (0)", ["Flow solver/Nonlinear velocity scale=1e-3"]),
+    ("Step growth factor = 1.25 (2)", ["Time stepping/Step growth factor=1.25"]),
 ]
 
 FAILED_SOLVE = re.compile(r"did not converge in (\d+) iterations")
@@ -57,6 +62,8 @@ def main():
     parser.add_argument("scene")
     parser.add_argument("--spacing", default="0.75e-3")
     parser.add_argument("--steps", type=int, default=12)
+    parser.add_argument("--variants", default="",
+                        help="comma-separated indices into VARIANTS (default: all)")
     parser.add_argument("--jobs", type=int, default=os.cpu_count())
     parser.add_argument("--build", default=os.path.join(ROOT, "build"))
     parser.add_argument("--out", default=os.path.join(ROOT, "runs", "startup"))
@@ -64,21 +71,33 @@ def main():
 
     common = base_overrides(args.spacing) + ["Time stepping/Maximum steps=%d" % args.steps,
                                              "Output/VTU interval=0"]
-    tasks = [(args.scene, "variant%d" % i, common + entries, ())
-             for i, (_, entries) in enumerate(VARIANTS)]
+    try:
+        chosen = ([int(i) for i in args.variants.split(",")] if args.variants
+                  else list(range(len(VARIANTS))))
+        if not all(0 <= i < len(VARIANTS) for i in chosen):
+            raise ValueError
+    except ValueError:
+        sys.exit("--variants: comma-separated indices from 0 to %d" % (len(VARIANTS) - 1))
+    # One directory per spacing and variant, so that studies at two spacings
+    # do not take each other's runs.
+    tasks = [(args.scene, "h-%s/variant%d" % (args.spacing, i), common + VARIANTS[i][1], ())
+             for i in chosen]
     rows = validate_columns.run_many(tasks, args.jobs, args.build, args.out)
     if not validate_columns.all_ran(rows):
         return 1
 
     scene = os.path.splitext(os.path.basename(args.scene))[0]
     lines = ["# The start of %s at h = %s m" % (scene, args.spacing), "",
-             "Written by `contrib/startup_study.py %s --spacing %s --steps %d`: the first "
+             "Written by `contrib/startup_study.py %s --spacing %s --steps %d%s`: the first "
              "%d steps at the trade study's base point, one variant at a time (defaults in "
              "parentheses). Iterations count those of the failed attempts. One thread per "
-             "run (%s)." % (args.scene, args.spacing, args.steps, args.steps, machine()), "",
+             "run (%s)." % (args.scene, args.spacing, args.steps,
+                            " --variants " + args.variants if args.variants else "",
+                            args.steps, machine()), "",
              "| variant | step cuts | nonlinear iterations, failed included | t reached [ms] "
              "| wall time [s] |", "|---|---|---|---|---|"]
-    for (name, _), (_, label, _, _) in zip(VARIANTS, tasks):
+    for i, (_, label, _, _) in zip(chosen, tasks):
+        name = VARIANTS[i][0]
         directory = os.path.join(args.out, label, scene)
         summary = validate_columns.read_summary(directory)
         iterations = int(summary["nonlinear_iterations"]) + failed_iterations(directory)
