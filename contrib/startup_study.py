@@ -39,6 +39,10 @@ VARIANTS = [
     ("Nonlinear velocity scale = 1e-2 m/s (0)", ["Flow solver/Nonlinear velocity scale=1e-2"]),
     ("Nonlinear velocity scale = 1e-3 m/s (0)", ["Flow solver/Nonlinear velocity scale=1e-3"]),
     ("Step growth factor = 1.25 (2)", ["Time stepping/Step growth factor=1.25"]),
+    ("Minimum strain rate = 1e-2 1/s (1e-3)",
+     ["Material/Viscosity regularisation/Minimum strain rate=1e-2"]),
+    ("Minimum strain rate = 1e-4 1/s (1e-3)",
+     ["Material/Viscosity regularisation/Minimum strain rate=1e-4"]),
 ]
 
 FAILED_SOLVE = re.compile(r"did not converge in (\d+) iterations")
