@@ -99,14 +99,15 @@ def main():
                             " --variants " + args.variants if args.variants else "",
                             args.steps, machine()), "",
              "| variant | step cuts | nonlinear iterations, failed included | t reached [ms] "
-             "| wall time [s] |", "|---|---|---|---|---|"]
+             "| iterations per simulated ms | wall time [s] |", "|---|---|---|---|---|---|"]
     for i, (_, label, _, _) in zip(chosen, tasks):
         name = VARIANTS[i][0]
         directory = os.path.join(args.out, label, scene)
         summary = validate_columns.read_summary(directory)
         iterations = int(summary["nonlinear_iterations"]) + failed_iterations(directory)
-        lines.append("| %s | %d | %d | %.3g | %.0f |" % (
-            name, summary["step_cuts"], iterations, 1e3 * summary["final_time_s"],
+        t_ms = 1e3 * summary["final_time_s"]
+        lines.append("| %s | %d | %d | %.3g | %.0f | %.0f |" % (
+            name, summary["step_cuts"], iterations, t_ms, iterations / t_ms,
             summary["wall_time_s"]))
     md = os.path.join(ROOT, "doc", "startup_%s_%s.md" % (scene, args.spacing))
     with open(md, "w") as f:
