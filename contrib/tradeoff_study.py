@@ -18,7 +18,7 @@ knob varied (one at a time), also a PNG of its runs' final deposit surfaces.
 Usage: contrib/tradeoff_study.py SCENE.prm [--jobs N] [--build DIR] [--out DIR]
            [--spacings 3e-3,1.5e-3,0.75e-3] [--extra-spacings 0.75e-3] [--quick]
            [--vary KNOB,...] [--reference-from-varied] [--values KNOB=V1,V2,...]
-           [--collect-only]
+           [--reference KNOB=V,...] [--collect-only]
 --quick: a coarse demonstration grid (spacings 5 and 3 mm) that runs in minutes.
 --vary: vary only the named knobs (with the base point and the reference run);
 the table and figure then get the knob names as a suffix (and "_full" with
@@ -27,6 +27,9 @@ knobs (with --vary h, the finest spacing at the base point's dt_max and
 tolerance). --values dt_max=4e-4,2e-4: the grid takes only those values of
 the knob (with --grid full, to keep the product affordable); the reference
 stays the finest of the knob's values, so it is run in addition.
+--reference v_scale=1e-2: the reference run takes these knob values instead
+of the finest run's (for a finest run that cannot be made at the base
+point, such as the stalled start of KCl 1 at 0.375 mm).
 --collect-only: tabulate the runs that exist (and draw the figures), run
 nothing; the others are listed as not run.
 """
@@ -208,6 +211,20 @@ def parse_grid_values(options, all_knobs, vary):
     return grid_values
 
 
+def parse_reference(text, all_knobs):
+    """--reference KNOB=V,KNOB=V as {knob: value}, each value one of its knob's."""
+    known = {name: values for name, _, values, _ in all_knobs}
+    reference = {}
+    for item in [i for i in text.split(",") if i]:
+        name, _, value = item.partition("=")
+        if name not in known or value not in known[name]:
+            sys.exit("--reference %s: expected KNOB=V with KNOB one of %s and V among its "
+                     "values (%s)" % (item, ", ".join(known),
+                                      ",".join(known[name]) if name in known else "-"))
+        reference[name] = value
+    return reference
+
+
 def parse_arguments():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scene")
@@ -230,6 +247,10 @@ def parse_arguments():
                         help="the reference run refines only the varied knobs among spacing, "
                              "dt_max and tolerance (e.g. --vary h: the finest spacing at the "
                              "base point's dt_max and tolerance)")
+    parser.add_argument("--reference", default="", metavar="KNOB=V,KNOB=V",
+                        help="knob values of the reference run that replace those of the "
+                             "finest run (e.g. v_scale=1e-2 when the finest run at the base "
+                             "point cannot be made); each value must be one of its knob's")
     parser.add_argument("--collect-only", action="store_true",
                         help="tabulate the runs that exist, run nothing")
     return parser.parse_args()
@@ -250,6 +271,9 @@ class Study:
         grid_values = parse_grid_values(args.values, self.all_knobs, self.vary)
         self.points, self.finest = grid(self.all_knobs, args.grid == "full", self.vary or None,
                                         args.reference_from_varied, grid_values)
+        self.finest = dict(self.finest, **parse_reference(args.reference, self.all_knobs))
+        if self.finest not in self.points:
+            self.points.append(self.finest)
         self.points += [dict(base_point(self.all_knobs), h=h)
                         for h in args.extra_spacings.split(",") if h]
         self.entries = {name: entry for name, entry, _, _ in self.all_knobs}
@@ -346,14 +370,16 @@ def description(args, study, png, profiles_png):
                 " --vary " + args.vary if study.vary else "",
                 " --grid full" if args.grid == "full" else "",
                 " --reference-from-varied" if args.reference_from_varied else "",
-                "".join(" --values " + v for v in args.values),
+                "".join(" --values " + v for v in args.values) +
+                (" --reference " + args.reference if args.reference else ""),
                 "Every combination of the varied knobs' values, the others at the base point"
                 if args.grid == "full" else "One knob varied at a time around the base point",
                 " (the extra spacings are not part of it)" if args.extra_spacings else "",
                 " in the varied knobs (the others at the base point)"
                 if args.reference_from_varied else "",
-                " (with --values: at the smallest spacing, dt_max and tolerance of the knobs, "
-                "outside the values that the grid takes)" if args.values else "",
+                (" (with --values: at the smallest spacing, dt_max and tolerance of the knobs, "
+                 "outside the values that the grid takes)" if args.values else "") +
+                (", with %s" % args.reference.replace(",", ", ") if args.reference else ""),
                 os.path.relpath(png, ROOT),
                 " Final deposit surfaces: `%s`." % os.path.relpath(profiles_png, ROOT)
                 if profiles_png else "", machine()))
