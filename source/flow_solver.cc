@@ -2164,7 +2164,6 @@ namespace PFEM
       rheology.is_linear() ? 1 :
                              std::max(1u, parameters.max_nonlinear_iterations);
     Vector<double> old_values;
-    double         last_rms_velocity = 0.; // of the iterate last tested
     std::optional<AndersonAcceleration> anderson;
     if (parameters.anderson_acceleration)
       anderson.emplace(parameters.anderson_depth, is_velocity_dof);
@@ -2180,7 +2179,6 @@ namespace PFEM
         current_values = solution;
         report.relative_change =
           relative_velocity_change(old_values, current_values);
-        last_rms_velocity = rms_velocity(current_values);
         if (rheology.is_linear() ||
             report.relative_change <= parameters.nonlinear_tolerance)
           {
@@ -2191,12 +2189,16 @@ namespace PFEM
           current_values = anderson->next_iterate(old_values, current_values);
       }
 
+    // The iterate the last test measured is the last solve: Anderson
+    // acceleration changed only current_values.
+    Vector<double> tested_values;
+    tested_values = solution;
     std::ostringstream text;
     text << (anderson ? "Anderson-accelerated " : "")
          << "Picard iteration did not converge in " << max_iterations
          << " iterations (relative velocity change " << report.relative_change
          << " > " << parameters.nonlinear_tolerance << ", RMS velocity "
-         << last_rms_velocity << " m/s)";
+         << rms_velocity(tested_values) << " m/s)";
     report.failure = text.str();
     return report;
   }
