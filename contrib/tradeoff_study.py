@@ -84,13 +84,15 @@ def base_point(all_knobs):
     return {name: b for name, _, _, b in all_knobs}
 
 
-def grid(all_knobs, full, vary=None, reference_from_varied=False, grid_values=None):
+def grid(all_knobs, full, vary=None, reference_from_varied=False, grid_values=None,
+         reference=None):
     """The runs, and the reference: the base point with the smallest spacing,
     time step and tolerance of the grid (reference_from_varied: of those
     among the varied knobs only). vary: the knobs to vary (None: all); full:
     every combination of their values, the other knobs at the base point.
     grid_values: {knob: values} that the varied knobs take instead of all
-    their values; the reference is still the finest of all of them."""
+    their values; the reference is still the finest of all of them.
+    reference: {knob: value} that the reference takes instead."""
     base = base_point(all_knobs)
     grid_values = grid_values or {}
     varied = [(name, grid_values.get(name, values), b) for name, _, values, b in all_knobs
@@ -107,6 +109,7 @@ def grid(all_knobs, full, vary=None, reference_from_varied=False, grid_values=No
                if not (reference_from_varied and vary) or name in vary]
     finest = dict(base, **{name: min(values, key=float) for name, _, values, _ in all_knobs
                            if name in refined})
+    finest.update(reference or {})
     if finest not in points:
         points.append(finest)
     return points, finest
@@ -270,10 +273,8 @@ class Study:
                 ", ".join(unknown), ", ".join(self.knob_names)))
         grid_values = parse_grid_values(args.values, self.all_knobs, self.vary)
         self.points, self.finest = grid(self.all_knobs, args.grid == "full", self.vary or None,
-                                        args.reference_from_varied, grid_values)
-        self.finest = dict(self.finest, **parse_reference(args.reference, self.all_knobs))
-        if self.finest not in self.points:
-            self.points.append(self.finest)
+                                        args.reference_from_varied, grid_values,
+                                        parse_reference(args.reference, self.all_knobs))
         self.points += [dict(base_point(self.all_knobs), h=h)
                         for h in args.extra_spacings.split(",") if h]
         self.entries = {name: entry for name, entry, _, _ in self.all_knobs}
