@@ -2191,6 +2191,13 @@ namespace PFEM
 
     // The iterate the last test measured is the last solve: Anderson
     // acceleration changed only current_values.
+    if (parameters.accept_at_iteration_limit)
+      {
+        current_values            = solution;
+        report.converged          = true;
+        report.at_iteration_limit = true;
+        return report;
+      }
     Vector<double> tested_values;
     tested_values = solution;
     std::ostringstream text;

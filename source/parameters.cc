@@ -531,7 +531,19 @@ namespace PFEM
       prm.declare_entry("Maximum nonlinear iterations",
                         "50",
                         Patterns::Integer(1),
-                        "Picard iterations before the solve counts as failed.");
+                        "Picard iterations before the solve counts as failed "
+                        "(or, with At iteration limit = accept, is accepted).");
+      prm.declare_entry("At iteration limit",
+                        "fail",
+                        Patterns::Selection("fail|accept"),
+                        "What a nonlinear solve that reaches Maximum nonlinear "
+                        "iterations without meeting Nonlinear tolerance does. "
+                        "fail: the step fails (and is cut, as Time stepping/On "
+                        "failure says). accept: the last Picard solution is "
+                        "taken as the step's solution; with Maximum nonlinear "
+                        "iterations = 1 this is a semi-implicit scheme, the "
+                        "viscosity lagged from the last step. Trades accuracy "
+                        "for speed: see doc/results.md.");
       prm.declare_entry("Nonlinear solver",
                         "Anderson",
                         Patterns::Selection("Picard|Anderson"),
@@ -858,6 +870,7 @@ namespace PFEM
       solver.nonlinear_tolerance      = prm.get_double("Nonlinear tolerance");
       solver.nonlinear_velocity_scale = prm.get_double("Nonlinear velocity scale");
       solver.max_nonlinear_iterations = prm.get_integer("Maximum nonlinear iterations");
+      solver.accept_at_iteration_limit = prm.get("At iteration limit") == "accept";
       solver.anderson_acceleration    = prm.get("Nonlinear solver") == "Anderson";
       solver.anderson_depth           = prm.get_integer("Anderson depth");
       solver.newton_fraction          = prm.get_double("Newton fraction");

@@ -76,9 +76,10 @@ namespace PFEM
   // The summary values a condition may name: the rows of summary.csv but the
   // wall time, in their order (write_final_summary() checks that it makes
   // exactly these). The hydrostatic pressure error exists when the block
-  // fills the tank (still water).
+  // fills the tank (still water); the count of steps accepted at the
+  // nonlinear iteration limit when Flow solver/At iteration limit = accept.
   std::vector<std::string>
-  checkable_summary_values(const bool still_water)
+  checkable_summary_values(const bool still_water, const bool accepts_at_limit)
   {
     std::vector<std::string> names = {"steps",
                                       "final_time_s",
@@ -100,6 +101,8 @@ namespace PFEM
                                       "max_velocity_m_s",
                                       "kinetic_energy_J_m",
                                       "max_displacement_m"};
+    if (accepts_at_limit)
+      names.insert(names.begin() + 4, "steps_at_iteration_limit");
     if (still_water)
       names.emplace_back("hydrostatic_pressure_error_rel");
     return names;
@@ -109,9 +112,11 @@ namespace PFEM
   // A condition on a value the summary does not have would only fail at the
   // end of the run: refuse it before the run starts.
   void
-  refuse_unknown_checks(const std::vector<Parameters::Bound> &checks, const bool still_water)
+  refuse_unknown_checks(const Parameters &parameters, const bool still_water)
   {
-    const std::vector<std::string> names = checkable_summary_values(still_water);
+    const std::vector<Parameters::Bound> &checks = parameters.checks;
+    const std::vector<std::string>        names =
+      checkable_summary_values(still_water, parameters.solver.accept_at_iteration_limit);
     for (const auto &check : checks)
       if (std::find(names.begin(), names.end(), check.name) == names.end())
         {
@@ -309,6 +314,7 @@ namespace PFEM
     unsigned int step          = 0;
     unsigned int step_cuts     = 0;
     unsigned int total_picard  = 0;
+    unsigned int steps_at_iteration_limit = 0; // At iteration limit = accept
     double       initial_area  = 0.;
     double       last_time_step = 0.; // of the last accepted step
     bool         has_flowed     = false; // some particle reached the rest speed
@@ -1148,6 +1154,7 @@ namespace PFEM
     state.step              = step;
     state.step_cuts         = step_cuts;
     state.total_picard      = total_picard;
+    state.steps_at_iteration_limit = steps_at_iteration_limit;
     state.inserted          = inserted;
     state.removed           = removed;
     state.remeshes          = remeshes;
@@ -1181,6 +1188,7 @@ namespace PFEM
     step                            = state.step;
     step_cuts                       = state.step_cuts;
     total_picard                    = state.total_picard;
+    steps_at_iteration_limit        = state.steps_at_iteration_limit;
     inserted                        = state.inserted;
     removed                         = state.removed;
     remeshes                        = state.remeshes;
@@ -1379,12 +1387,16 @@ namespace PFEM
       {"max_velocity_m_s", number(max_particle_speed())},
       {"kinetic_energy_J_m", number(kinetic_energy())},
       {"max_displacement_m", number(max_displacement())}};
+    if (parameters.solver.accept_at_iteration_limit)
+      rows.insert(rows.begin() + 4,
+                  {"steps_at_iteration_limit", std::to_string(steps_at_iteration_limit)});
     if (block_fills_tank(parameters.scene, h))
       rows.emplace_back("hydrostatic_pressure_error_rel", number(hydrostatic_pressure_error()));
     std::vector<std::string> names;
     for (const auto &row : rows)
       names.push_back(row.first);
-    AssertThrow(names == checkable_summary_values(block_fills_tank(parameters.scene, h)),
+    AssertThrow(names == checkable_summary_values(block_fills_tank(parameters.scene, h),
+                                                  parameters.solver.accept_at_iteration_limit),
                 ExcMessage("checkable_summary_values() and the summary disagree"));
     return rows;
   }
@@ -1460,7 +1472,7 @@ namespace PFEM
   void
   PFEMProblem::start_run()
   {
-    refuse_unknown_checks(parameters.checks, block_fills_tank(parameters.scene, h));
+    refuse_unknown_checks(parameters, block_fills_tank(parameters.scene, h));
     if (options.restart)
       load_checkpoint();
     else
@@ -1540,6 +1552,7 @@ namespace PFEM
   PFEMProblem::accept_step(const FlowSolveReport &report)
   {
     total_picard += report.nonlinear_iterations;
+    steps_at_iteration_limit += report.at_iteration_limit;
     last_time_step = dt;
     if (rheology->uses_accumulated_strain())
       accumulate_strain(dt);

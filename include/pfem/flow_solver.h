@@ -70,6 +70,8 @@ namespace PFEM
     /// Summed GMRES, BiCGSTAB or refinement steps (0 for plain direct solves).
     unsigned int linear_iterations    = 0;
     double       relative_change      = 0.; ///< of the last Picard update
+    /// Accepted at Maximum nonlinear iterations without meeting the tolerance.
+    bool         at_iteration_limit   = false;
     std::string  failure;                  ///< why it did not converge
   };
 

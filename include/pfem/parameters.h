@@ -162,6 +162,7 @@ namespace PFEM
       double           nonlinear_tolerance;
       double           nonlinear_velocity_scale; ///< [m/s] floor of the norm in the test
       unsigned int     max_nonlinear_iterations;
+      bool             accept_at_iteration_limit; ///< else the step fails there
       bool             anderson_acceleration; ///< else plain Picard
       unsigned int     anderson_depth;        ///< iterates kept by Anderson
       double           newton_fraction; ///< share of d mu / d eps_dot in the matrix
