@@ -2189,8 +2189,9 @@ namespace PFEM
           current_values = anderson->next_iterate(old_values, current_values);
       }
 
-    // The iterate the last test measured is the last solve: Anderson
-    // acceleration changed only current_values.
+    // At the limit: the last solve is the iterate the last test measured
+    // (Anderson acceleration changed only current_values). It is the step's
+    // solution if the parameters accept it, else it goes into the message.
     if (parameters.accept_at_iteration_limit)
       {
         current_values            = solution;
