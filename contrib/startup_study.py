@@ -51,8 +51,7 @@ FAILED_SOLVE = re.compile(r"did not converge in (\d+) iterations")
 def base_overrides(spacing):
     all_knobs = tradeoff_study.knobs([spacing], False)
     point = dict(tradeoff_study.base_point(all_knobs), h=spacing)
-    entries = {name: entry for name, entry, _, _ in all_knobs}
-    return ["%s=%s" % (entries[k], v) for k, v in point.items()]
+    return tradeoff_study.settings(all_knobs, point)
 
 
 def failed_iterations(directory):

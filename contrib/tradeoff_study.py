@@ -4,7 +4,8 @@
 Around a base point, every knob is varied one at a time (spacing, dt_max,
 discretisation, nonlinear tolerance, alpha, nonlinear solver, regularisation,
 remesh displacement, free-surface alpha, nonlinear velocity scale, volume
-correction, Newton fraction, maximum time step at rest;
+correction, Newton fraction, maximum time step at rest, a fixed number of
+nonlinear iterations per step (iteration_limit: 0 solves to the tolerance);
 --grid full takes the product of the varied knobs' values instead). Each
 run writes one row of <out>/tradeoff.csv: wall time, steps, step cuts,
 nonlinear iterations, l_inf, h_inf, the profile difference to the reference run (the
@@ -53,9 +54,20 @@ import matplotlib.pyplot as plt  # noqa: E402
 ROOT = validate_columns.ROOT
 
 
+def iteration_limit(value):
+    """The entries of the knob iteration_limit: 0 solves each step to the
+    tolerance (the default); N > 0 takes the N-th Picard solution."""
+    if value == "0":
+        return []
+    return ["Flow solver/At iteration limit=accept",
+            "Flow solver/Maximum nonlinear iterations=" + value]
+
+
 def knobs(spacings, quick):
-    """(name, entry, values, base value) of every knob of the study. --quick:
-    the coarse spacings, two steps and the knobs that are cheap to vary."""
+    """(name, entry, values, base value) of every knob of the study; an entry
+    is a Section/Name, or a function of the value that gives the settings.
+    --quick: the coarse spacings, two steps and the knobs that are cheap to
+    vary."""
     dt_values = ["5e-4", "2.5e-4"] if quick else ["4e-4", "2e-4", "1e-4", "5e-5"]
     all_knobs = [
         ("h", "Remeshing/Particle spacing", spacings,
@@ -74,10 +86,21 @@ def knobs(spacings, quick):
         ("volume_correction", "Remeshing/Volume correction time", ["0", "0.01"], "0"),
         ("newton", "Flow solver/Newton fraction", ["0", "0.5"], "0"),
         ("dt_rest", "Time stepping/Maximum time step at rest", ["0", "1e-3"], "0"),
+        ("iteration_limit", iteration_limit, ["0", "3", "2"], "0"),
     ]
     if quick:
         all_knobs = [k for k in all_knobs if k[0] not in ("discretisation", "eps_min")]
     return all_knobs
+
+
+def settings(all_knobs, point):
+    """The --set arguments (Section/Entry=value) of a point."""
+    entries = {name: entry for name, entry, _, _ in all_knobs}
+    result = []
+    for name, value in point.items():
+        entry = entries[name]
+        result += entry(value) if callable(entry) else ["%s=%s" % (entry, value)]
+    return result
 
 
 def base_point(all_knobs):
@@ -118,7 +141,8 @@ def grid(all_knobs, full, vary=None, reference_from_varied=False, grid_values=No
 # Knobs added after the first studies: at these values they are left out of
 # the run labels, so that the runs made before them are still found.
 UNLABELLED_DEFAULTS = {"remesh": "0", "fs_alpha": "0", "v_scale": "0",
-                       "volume_correction": "0", "newton": "0", "dt_rest": "0"}
+                       "volume_correction": "0", "newton": "0", "dt_rest": "0",
+                       "iteration_limit": "0"}
 
 
 def label(point):
@@ -277,7 +301,6 @@ class Study:
                                         parse_reference(args.reference, self.all_knobs))
         self.points += [dict(base_point(self.all_knobs), h=h)
                         for h in args.extra_spacings.split(",") if h]
-        self.entries = {name: entry for name, entry, _, _ in self.all_knobs}
         self.suffix = (("_quick" if args.quick else "") +
                        "".join("_" + k for k in sorted(self.vary)) +
                        ("_full" if args.grid == "full" else ""))
@@ -291,8 +314,7 @@ class Study:
 def run_points(args, study):
     """Run every point (all in one pool, so that --jobs runs go at a time);
     return their validate_columns rows."""
-    tasks = [(args.scene, label(point),
-              ["%s=%s" % (study.entries[k], v) for k, v in point.items()], ())
+    tasks = [(args.scene, label(point), settings(study.all_knobs, point), ())
              for point in study.points]
     return validate_columns.run_many(tasks, args.jobs, args.build, study.out,
                                      collect_only=args.collect_only)
@@ -390,7 +412,9 @@ def main():
     args = parse_arguments()
     study = Study(args)
     table, run_dirs, failed = table_rows(study, run_points(args, study))
-    columns = list(table[0].keys()) if table else []
+    if not table:
+        sys.exit("tradeoff_study: no finished run to tabulate under %s" % study.out)
+    columns = list(table[0].keys())
     with open(os.path.join(study.out, "tradeoff.csv"), "w", newline="") as f:
         writer = csv.DictWriter(f, columns)
         writer.writeheader()
