@@ -24,6 +24,7 @@ import concurrent.futures
 import csv
 import os
 import re
+import shlex
 import subprocess
 import sys
 import time
@@ -259,7 +260,7 @@ def main():
             len(rows), time.time() - start, args.jobs, machine())
     if args.table:
         write_markdown(rows, args.table, "Column collapse validation",
-                       "contrib/validate_columns.py " + " ".join(sys.argv[1:]),
+                       shlex.join(["contrib/validate_columns.py"] + sys.argv[1:]),
                        footer=[elapsed + "."])
     print(elapsed)
     return 0 if all_ran(rows) else 1
