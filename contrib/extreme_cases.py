@@ -73,6 +73,11 @@ CASES = [
      ["Remeshing/Remesh displacement=0.5"]),
     ("kept_mesh_0.5_dt_1e-3", "Remesh displacement 0.5 with dt_max = 1e-3 s",
      ["Remeshing/Remesh displacement=0.5", "Time stepping/Maximum time step=1e-3"]),
+    ("iteration_limit_1", "one nonlinear iteration per step, accepted (semi-implicit)",
+     ["Flow solver/At iteration limit=accept", "Flow solver/Maximum nonlinear iterations=1"]),
+    ("iteration_limit_1_dt_1e-3", "one accepted nonlinear iteration per step, dt_max = 1e-3 s",
+     ["Flow solver/At iteration limit=accept", "Flow solver/Maximum nonlinear iterations=1",
+      "Time stepping/Maximum time step=1e-3"]),
     ("gravity_off", "g = 0 (end time 0.345 s, as t/tau_c = 4 with gravity)",
      ["Material/Gravity=0", "Scene/Normalised end time=0", "Time stepping/End time=0.345"]),
 ]
