@@ -2185,28 +2185,26 @@ namespace PFEM
             report.converged = true;
             return report;
           }
-        if (anderson)
+        // No extrapolation after the last iteration: no solve would use it.
+        if (anderson && k < max_iterations)
           current_values = anderson->next_iterate(old_values, current_values);
       }
 
-    // At the limit: the last solve is the iterate the last test measured
-    // (Anderson acceleration changed only current_values). It is the step's
-    // solution if the parameters accept it, else it goes into the message.
+    // At the limit, current_values is the last solve, the iterate the last
+    // test measured: the step's solution if the parameters accept it, else
+    // the failure message gives its RMS velocity.
     if (parameters.accept_at_iteration_limit)
       {
-        current_values            = solution;
         report.converged          = true;
         report.at_iteration_limit = true;
         return report;
       }
-    Vector<double> tested_values;
-    tested_values = solution;
     std::ostringstream text;
     text << (anderson ? "Anderson-accelerated " : "")
          << "Picard iteration did not converge in " << max_iterations
          << " iterations (relative velocity change " << report.relative_change
          << " > " << parameters.nonlinear_tolerance << ", RMS velocity "
-         << rms_velocity(tested_values) << " m/s)";
+         << rms_velocity(current_values) << " m/s)";
     report.failure = text.str();
     return report;
   }
