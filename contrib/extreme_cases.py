@@ -96,8 +96,8 @@ def run_case(binary, out, timeout, case):
                                 env=dict(os.environ, DEAL_II_NUM_THREADS="1"))
     except subprocess.TimeoutExpired:
         return {"outcome": "TIMEOUT after %d s (hang?)" % timeout}
-    row = {"exit": result.returncode}
     stderr = result.stderr.strip().splitlines()
+    row = {"exit": result.returncode, "stderr_lines": len(stderr)}
     summary_file = os.path.join(directory, "summary.csv")
     if result.returncode == 0 and os.path.exists(summary_file):
         summary = {r["name"]: r["value"] for r in read_csv(summary_file)}

@@ -2043,26 +2043,36 @@ namespace PFEM
 
 
   template <int dim>
+  typename FlowSolver<dim>::VelocitySums
+  FlowSolver<dim>::velocity_sums(const Vector<double> &a, const Vector<double> &b) const
+  {
+    VelocitySums sums;
+    for (unsigned int i = 0; i < a.size(); ++i)
+      if (is_velocity_dof[i])
+        {
+          const double difference = a[i] - b[i];
+          sums.difference_squared += difference * difference;
+          sums.norm_squared += a[i] * a[i];
+          ++sums.n_velocity;
+        }
+    return sums;
+  }
+
+
+
+  template <int dim>
   double
   FlowSolver<dim>::relative_velocity_change(
     const Vector<double> &old_values,
     const Vector<double> &new_values) const
   {
-    double       change_squared = 0., norm_squared = 0.;
-    unsigned int n_velocity     = 0;
-    for (unsigned int i = 0; i < new_values.size(); ++i)
-      if (is_velocity_dof[i])
-        {
-          const double difference = new_values[i] - old_values[i];
-          change_squared += difference * difference;
-          norm_squared += new_values[i] * new_values[i];
-          ++n_velocity;
-        }
-    if (change_squared == 0.)
+    const VelocitySums sums = velocity_sums(new_values, old_values);
+    if (sums.difference_squared == 0.)
       return 0.;
     // The floor: n times the squared velocity scale (an RMS velocity).
     const double scale = parameters.nonlinear_velocity_scale;
-    return std::sqrt(change_squared / std::max(norm_squared, n_velocity * scale * scale));
+    return std::sqrt(sums.difference_squared /
+                     std::max(sums.norm_squared, sums.n_velocity * scale * scale));
   }
 
 
@@ -2071,15 +2081,8 @@ namespace PFEM
   double
   FlowSolver<dim>::rms_velocity(const Vector<double> &values) const
   {
-    double       norm_squared = 0.;
-    unsigned int n_velocity   = 0;
-    for (unsigned int i = 0; i < values.size(); ++i)
-      if (is_velocity_dof[i])
-        {
-          norm_squared += values[i] * values[i];
-          ++n_velocity;
-        }
-    return n_velocity > 0 ? std::sqrt(norm_squared / n_velocity) : 0.;
+    const VelocitySums sums = velocity_sums(values, values);
+    return sums.n_velocity > 0 ? std::sqrt(sums.norm_squared / sums.n_velocity) : 0.;
   }
 
 

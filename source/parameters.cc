@@ -59,10 +59,15 @@ namespace PFEM
           const double finest =
             (length + std::sqrt(length * length + 4. * area * limit)) / (2. * limit);
           std::ostringstream allowed;
-          allowed << "the scene would have about " << std::setprecision(2)
-                  << material + walls << " particles, more than Remeshing/Maximum particles = "
-                  << remeshing.max_particles << "; must be at least about " << finest
-                  << " m (or raise Remeshing/Maximum particles)";
+          allowed << std::setprecision(2) << "the scene would have about " << material + walls
+                  << " particles (a block of Scene/Block width x Scene/Block height = " << area
+                  << " m^2 and " << length
+                  << " m of wall rows along Scene/Tank width and Scene/Tank height), more than Remeshing/Maximum particles = " << remeshing.max_particles;
+          if (std::isfinite(finest))
+            allowed << "; must be at least about " << finest
+                    << " m (or raise Remeshing/Maximum particles)";
+          else
+            allowed << "; no spacing makes a scene this large affordable";
           require(false, "Remeshing/Particle spacing", h, allowed.str());
         }
     }
@@ -423,7 +428,8 @@ namespace PFEM
       prm.declare_entry("Minimum time step",
                         "1e-7",
                         Patterns::Double(0.),
-                        "A step cut below this size stops the run [s].");
+                        "No step is shorter: a step cut below this size, or a "
+                        "stable step C h / |v|max below it, stops the run [s].");
       prm.declare_entry("Step growth factor",
                         "2",
                         Patterns::Double(1.),
@@ -1040,13 +1046,15 @@ namespace PFEM
                 const Parameters::Material  &material)
     {
       const double h = remeshing.particle_spacing;
-      require(scene.block_width >= h, "Scene/Block width", scene.block_width, "must be at least one particle spacing");
-      require(scene.block_height >= h, "Scene/Block height", scene.block_height, "must be at least one particle spacing");
+      std::ostringstream one_spacing;
+      one_spacing << "must be at least one Remeshing/Particle spacing (" << h << " m)";
+      require(scene.block_width >= h, "Scene/Block width", scene.block_width, one_spacing.str());
+      require(scene.block_height >= h, "Scene/Block height", scene.block_height, one_spacing.str());
       require(scene.tank_width >= scene.block_width,
               "Scene/Tank width",
               scene.tank_width,
               "must be >= Scene/Block width (the block must fit in the tank)");
-      require(scene.tank_height > 0, "Scene/Tank height", scene.tank_height, "must be > 0 [m]");
+      require(scene.tank_height >= h, "Scene/Tank height", scene.tank_height, one_spacing.str());
       require_affordable_spacing(scene, remeshing);
       require(scene.door_speed == 0. || scene.block_width + h < scene.tank_width,
               "Scene/Door speed", scene.door_speed,

@@ -34,6 +34,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iomanip>
 #include <iostream>
 #include <limits>
@@ -81,28 +82,26 @@ namespace PFEM
   std::vector<std::string>
   checkable_summary_values(const bool still_water, const bool accepts_at_limit)
   {
-    std::vector<std::string> names = {"steps",
-                                      "final_time_s",
-                                      "step_cuts",
-                                      "nonlinear_iterations",
-                                      "remeshes",
-                                      "particles_final",
-                                      "material_particles_final",
-                                      "cells_final",
-                                      "mesh_nodes_final",
-                                      "particles_inserted",
-                                      "particles_removed",
-                                      "area_initial_m2",
-                                      "area_final_m2",
-                                      "area_change_rel",
-                                      "front_x_m",
-                                      "l_inf_m",
-                                      "h_inf_m",
-                                      "max_velocity_m_s",
-                                      "kinetic_energy_J_m",
-                                      "max_displacement_m"};
+    std::vector<std::string> names = {"steps", "final_time_s", "step_cuts", "nonlinear_iterations"};
     if (accepts_at_limit)
-      names.insert(names.begin() + 4, "steps_at_iteration_limit");
+      names.emplace_back("steps_at_iteration_limit");
+    for (const char *name : {"remeshes",
+                             "particles_final",
+                             "material_particles_final",
+                             "cells_final",
+                             "mesh_nodes_final",
+                             "particles_inserted",
+                             "particles_removed",
+                             "area_initial_m2",
+                             "area_final_m2",
+                             "area_change_rel",
+                             "front_x_m",
+                             "l_inf_m",
+                             "h_inf_m",
+                             "max_velocity_m_s",
+                             "kinetic_energy_J_m",
+                             "max_displacement_m"})
+      names.emplace_back(name);
     if (still_water)
       names.emplace_back("hydrostatic_pressure_error_rel");
     return names;
@@ -1360,44 +1359,40 @@ namespace PFEM
   }
 
 
-  // The summary values, in the order of checkable_summary_values(). The front
-  // of a dam break and the runout of a collapse are the same measure.
+  // The summary values, named and ordered by checkable_summary_values(). The
+  // front of a dam break and the runout of a collapse are the same measure.
   PFEMProblem::SummaryRows
   PFEMProblem::summary_rows(const Deposit &deposit) const
   {
     const auto number = summary_number;
-    SummaryRows rows = {
-      {"steps", std::to_string(step)},
-      {"final_time_s", number(time)},
-      {"step_cuts", std::to_string(step_cuts)},
-      {"nonlinear_iterations", std::to_string(total_picard)},
-      {"remeshes", std::to_string(remeshes)},
-      {"particles_final", std::to_string(particles.size())},
-      {"material_particles_final", std::to_string(particles.n_material())},
-      {"cells_final", std::to_string(mesh.triangulation.n_active_cells())},
-      {"mesh_nodes_final", std::to_string(mesh.triangulation.n_used_vertices())},
-      {"particles_inserted", std::to_string(inserted)},
-      {"particles_removed", std::to_string(removed)},
-      {"area_initial_m2", number(initial_area)},
-      {"area_final_m2", number(mesh.area)},
-      {"area_change_rel", number(mesh.area / initial_area - 1.)},
-      {"front_x_m", number(deposit.runout)},
-      {"l_inf_m", number(deposit.runout)},
-      {"h_inf_m", number(deposit.height)},
-      {"max_velocity_m_s", number(max_particle_speed())},
-      {"kinetic_energy_J_m", number(kinetic_energy())},
-      {"max_displacement_m", number(max_displacement())}};
-    if (parameters.solver.accept_at_iteration_limit)
-      rows.insert(rows.begin() + 4,
-                  {"steps_at_iteration_limit", std::to_string(steps_at_iteration_limit)});
-    if (block_fills_tank(parameters.scene, h))
-      rows.emplace_back("hydrostatic_pressure_error_rel", number(hydrostatic_pressure_error()));
-    std::vector<std::string> names;
-    for (const auto &row : rows)
-      names.push_back(row.first);
-    AssertThrow(names == checkable_summary_values(block_fills_tank(parameters.scene, h),
-                                                  parameters.solver.accept_at_iteration_limit),
-                ExcMessage("checkable_summary_values() and the summary disagree"));
+    const std::map<std::string, std::function<std::string()>> value_of = {
+      {"steps", [&] { return std::to_string(step); }},
+      {"final_time_s", [&] { return number(time); }},
+      {"step_cuts", [&] { return std::to_string(step_cuts); }},
+      {"nonlinear_iterations", [&] { return std::to_string(total_picard); }},
+      {"steps_at_iteration_limit", [&] { return std::to_string(steps_at_iteration_limit); }},
+      {"remeshes", [&] { return std::to_string(remeshes); }},
+      {"particles_final", [&] { return std::to_string(particles.size()); }},
+      {"material_particles_final", [&] { return std::to_string(particles.n_material()); }},
+      {"cells_final", [&] { return std::to_string(mesh.triangulation.n_active_cells()); }},
+      {"mesh_nodes_final", [&] { return std::to_string(mesh.triangulation.n_used_vertices()); }},
+      {"particles_inserted", [&] { return std::to_string(inserted); }},
+      {"particles_removed", [&] { return std::to_string(removed); }},
+      {"area_initial_m2", [&] { return number(initial_area); }},
+      {"area_final_m2", [&] { return number(mesh.area); }},
+      {"area_change_rel", [&] { return number(mesh.area / initial_area - 1.); }},
+      {"front_x_m", [&] { return number(deposit.runout); }},
+      {"l_inf_m", [&] { return number(deposit.runout); }},
+      {"h_inf_m", [&] { return number(deposit.height); }},
+      {"max_velocity_m_s", [&] { return number(max_particle_speed()); }},
+      {"kinetic_energy_J_m", [&] { return number(kinetic_energy()); }},
+      {"max_displacement_m", [&] { return number(max_displacement()); }},
+      {"hydrostatic_pressure_error_rel", [&] { return number(hydrostatic_pressure_error()); }}};
+    SummaryRows rows;
+    for (const std::string &name :
+         checkable_summary_values(block_fills_tank(parameters.scene, h),
+                                  parameters.solver.accept_at_iteration_limit))
+      rows.emplace_back(name, value_of.at(name)());
     return rows;
   }
 
@@ -1498,11 +1493,22 @@ namespace PFEM
 
   // The stable step, no longer than the rest of the run and no more than the
   // growth factor times the last accepted step (after a cut, the step grows
-  // back gradually).
+  // back gradually). A stable step below the minimum (a particle, or the
+  // door, far too fast for the spacing) stops the run.
   double
   PFEMProblem::next_time_step() const
   {
-    double next = std::min(stable_time_step(), parameters.time.end_time - time);
+    const double stable = stable_time_step();
+    if (stable < parameters.time.min_time_step)
+      {
+        std::ostringstream message;
+        message << "step " << step + 1 << " at t = " << time << " s: the stable time step "
+                << "C h / |v|max = " << stable << " s (|v|max = " << max_particle_speed()
+                << " m/s) is below Time stepping/Minimum time step = "
+                << parameters.time.min_time_step << " s; stopping";
+        throw NumericalFailure(message.str());
+      }
+    double next = std::min(stable, parameters.time.end_time - time);
     if (last_time_step > 0.)
       next = std::min(next, parameters.time.growth_factor * last_time_step);
     return next;

@@ -22,6 +22,12 @@ pfem_expect_failure(step_pfem_no_arguments "usage: step-pfem")
 pfem_expect_failure(step_pfem_failure_stops
   "numerical failure: step 1 at t = 0 s, dt = 0.04 s: an element would invert; stopping"
   ${CMAKE_CURRENT_SOURCE_DIR}/data/step_cut_stop.prm)
+# A door far too fast for the spacing: its stable step C h / |v| is below the
+# minimum, so the run stops before the first step instead of solving it.
+pfem_expect_failure(step_pfem_stable_step_below_minimum
+  "step 1 at t = 0 s: the stable time step C h / |v|max = 2e-09 s (|v|max = 1e+06 m/s) is below Time stepping/Minimum time step = 1e-07 s; stopping"
+  ${CMAKE_CURRENT_SOURCE_DIR}/column_collapse_coarse.prm --set "Scene/Door speed=1e6"
+  --set Output/Directory=stable_step_below_minimum --overwrite)
 add_test(NAME step_pfem_help COMMAND step-pfem --help)
 set_tests_properties(step_pfem_help PROPERTIES PASS_REGULAR_EXPRESSION "usage: step-pfem scene.prm")
 

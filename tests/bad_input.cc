@@ -1,7 +1,8 @@
 // Bad input gives one clear line that names the parameter (and the file) and
 // what is allowed: a missing file, a syntax error, an unknown entry, a value
 // outside its pattern, non-positive alpha and h, a spacing that would create
-// more particles than allowed, inconsistent entries.
+// more particles than allowed (or a scene too large for any spacing),
+// inconsistent entries.
 
 #include <pfem/parameters.h>
 
@@ -53,6 +54,8 @@ main(int argc, char **argv)
                  "subsection Scene\n  set Block width = 0.1\nend\n"
                  "subsection Remeshing\n  set Particle spacing = 0.2\nend\n");
   check_rejected("spacing_too_fine", "subsection Remeshing\n  set Particle spacing = 1e-7\nend\n");
+  check_rejected("tank_lower_than_spacing", "subsection Scene\n  set Tank height = 1e-4\nend\n");
+  check_rejected("scene_too_large", "subsection Scene\n  set Tank width = 1e300\nend\n");
   check_rejected("more_particles_than_allowed",
                  "subsection Remeshing\n  set Maximum particles = 100\nend\n");
   check_rejected("insertion_beyond_alpha",

@@ -474,6 +474,17 @@ namespace PFEM
     void
     equilibrate_system(const bool recompute_scaling);
 
+    /// Sums over the velocity DoFs: of (a_i - b_i)^2, of a_i^2, and their
+    /// number.
+    struct VelocitySums
+    {
+      double       difference_squared = 0.;
+      double       norm_squared       = 0.;
+      unsigned int n_velocity         = 0;
+    };
+    VelocitySums
+    velocity_sums(const Vector<double> &a, const Vector<double> &b) const;
+
     /// ||v_new - v_old|| / ||v_new|| over the velocity DoFs, the norm floored
     /// by Flow solver/Nonlinear velocity scale.
     double
