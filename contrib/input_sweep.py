@@ -3,7 +3,8 @@
 
 Each entry that `step-pfem --print-parameters` declares (but Output/Directory)
 is set, one at a time, on the coarse KCl test-1 column of
-contrib/extreme_cases.py, run for at most 20 steps: numbers to 0, -1,
+contrib/extreme_cases.py (with the law whose subsection holds the entry),
+run for at most 20 steps: numbers to 0, -1,
 1e-300, 1e300, nan, inf and -inf; booleans to "maybe"; text and selections
 to "", "zzz" and 1e300. Each run must end in one of three ways:
   rejected  exit 1, one line on stderr that names the entry;
@@ -56,6 +57,20 @@ def sweep_values(default):
         return ["maybe"] if default in ("true", "false") else ["", "zzz", "1e300"]
 
 
+# A law's own entries are only read when the scene uses that law.
+LAWS = {"Newtonian": "newtonian", "Flow formulation": "flow formulation",
+        "Strain-rate dependent": "strain-rate dependent", "mu(I)": "mu(I)",
+        "Bingham": "bingham"}
+
+
+def law_of(entry):
+    """The Material/Rheology setting under which entry is read, if any."""
+    parts = entry.split("/")
+    if len(parts) == 3 and parts[0] == "Material" and parts[1] in LAWS:
+        return ["Material/Rheology=" + LAWS[parts[1]]]
+    return []
+
+
 def classify(entry, row):
     """rejected, stopped or ran; anything else is FAILED (with the reason)."""
     outcome = row["outcome"]
@@ -84,7 +99,7 @@ def main():
 
     def run(index_and_run):
         index, (entry, value) = index_and_run
-        case = ("run_%03d" % index, "", [STEPS, "%s=%s" % (entry, value)])
+        case = ("run_%03d" % index, "", [STEPS] + law_of(entry) + ["%s=%s" % (entry, value)])
         return classify(entry, extreme_cases.run_case(binary, args.out, args.timeout, case))
 
     with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
@@ -97,8 +112,8 @@ def main():
     lines = ["# Input sweep", "",
              "Every entry of the parameter file, one at a time, at values outside or at the "
              "edge of its range, on the coarse KCl test-1 column of `contrib/extreme_cases.py` "
-             "(h = 5 mm), at most 20 steps. Written by `contrib/input_sweep.py`. Machine: %s."
-             % machine(), "",
+             "(h = 5 mm; an entry of a law's subsection with that law), at most 20 steps. "
+             "Written by `contrib/input_sweep.py`. Machine: %s." % machine(), "",
              "%d runs: %d rejected (exit 1, one line naming the entry), %d stopped (exit 3, "
              "one line with the step and time), %d ran (finite results), %d failed."
              % (len(runs), counts["rejected"], counts["stopped"], counts["ran"],
