@@ -26,27 +26,17 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import extreme_cases  # noqa: E402
 from benchmark import machine  # noqa: E402
-from validate_columns import write_document  # noqa: E402
+from validate_columns import parse_parameters, write_document  # noqa: E402
 
 ROOT = extreme_cases.ROOT
 STEPS = "Time stepping/Maximum steps=20"
 
 
 def declared_entries(binary):
-    """(Section/Entry, default) of every entry, from --print-parameters."""
+    """{Section/Entry: default} of every entry, from --print-parameters."""
     text = subprocess.run([binary, "--print-parameters"], capture_output=True, text=True,
                           check=True).stdout
-    entries, path = [], []
-    for line in text.splitlines():
-        line = line.split("#")[0].strip()
-        if line.startswith("subsection "):
-            path.append(line[len("subsection "):].strip())
-        elif line == "end":
-            path.pop()
-        elif line.startswith("set "):
-            name, _, value = line[4:].partition("=")
-            entries.append(("/".join(path + [name.strip()]), value.strip()))
-    return entries
+    return parse_parameters(text.splitlines())
 
 
 def sweep_values(default):
@@ -94,7 +84,7 @@ def main():
     args = parser.parse_args()
     binary = os.path.join(args.build, "step-pfem")
 
-    runs = [(entry, value) for entry, default in declared_entries(binary)
+    runs = [(entry, value) for entry, default in declared_entries(binary).items()
             if entry != "Output/Directory" for value in sweep_values(default)]
 
     def run(index_and_run):

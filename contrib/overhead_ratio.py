@@ -19,6 +19,7 @@ from benchmark import COLUMN_PHASES, machine, read_name_value  # noqa: E402
 
 ROOT = validate_columns.ROOT
 TARGET = 1.5
+LABEL = "timing"  # runs go to <out>/timing/<scene>/
 
 
 def main():
@@ -32,7 +33,7 @@ def main():
     parser.add_argument("--collect-only", action="store_true")
     args = parser.parse_args()
     overrides = ["Output/Timing=true", "Output/VTU interval=0"] + args.overrides
-    rows = validate_columns.run_all(args.scenes, "timing", overrides, args.jobs, args.build,
+    rows = validate_columns.run_all(args.scenes, LABEL, overrides, args.jobs, args.build,
                                     args.out, rerun=False, collect_only=args.collect_only)
 
     lines = ["# Overhead ratio of whole column collapses", "",
@@ -49,7 +50,7 @@ def main():
     met = 0
     for scene, row in zip(args.scenes, rows):
         name = os.path.splitext(os.path.basename(scene))[0]
-        directory = os.path.join(args.out, "timing", name)
+        directory = os.path.join(args.out, LABEL, name)
         if row["outcome"] != "ok":
             lines.append("| %s | %s | %s |" % (name, row["a_i"], row["outcome"]) +
                          " |" * (len(COLUMN_PHASES) + 4))

@@ -26,23 +26,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from validate_columns import ROOT, measured_deposit, read_csv, read_summary  # noqa: E402
+from validate_columns import (ROOT, measured_deposit, parse_parameters, read_csv,  # noqa: E402
+                              read_summary)
 
 
 def read_parameters(run_dir):
     """{'Section/Entry': value} from the parameters.prm the run wrote."""
-    values, sections = {}, []
     with open(os.path.join(run_dir, "parameters.prm")) as f:
-        for line in f:
-            line = line.split("#")[0].strip()
-            if line.startswith("subsection "):
-                sections.append(line[len("subsection "):].strip())
-            elif line == "end":
-                sections.pop()
-            elif line.startswith("set ") and "=" in line:
-                key, value = line[4:].split("=", 1)
-                values["/".join(sections + [key.strip()])] = value.strip()
-    return values
+        return parse_parameters(f)
 
 
 def save(figure, path):

@@ -45,6 +45,22 @@ def read_csv(path):
         return list(csv.DictReader(line for line in f if not line.startswith("#")))
 
 
+def parse_parameters(lines):
+    """{'Section/Entry': value}, in file order, from lines of a parameter file
+    (such as the parameters.prm a run writes, or --print-parameters)."""
+    values, sections = {}, []
+    for line in lines:
+        line = line.split("#")[0].strip()
+        if line.startswith("subsection "):
+            sections.append(line[len("subsection "):].strip())
+        elif line == "end":
+            sections.pop()
+        elif line.startswith("set ") and "=" in line:
+            key, value = line[4:].split("=", 1)
+            values["/".join(sections + [key.strip()])] = value.strip()
+    return values
+
+
 def read_summary(run_dir):
     """The summary.csv of a run as {name: value}, values as floats."""
     return {r["name"]: float(r["value"]) for r in read_csv(os.path.join(run_dir, "summary.csv"))}
