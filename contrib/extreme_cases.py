@@ -10,11 +10,16 @@ particle count change, max velocity, and the message if it stopped.
 
 Usage: contrib/extreme_cases.py [--jobs N] [--build DIR] [--out DIR]
                                 [--timeout SECONDS] [--only NAME,...]
+                                [--set "Section/Entry=value"]...
+--set applies an entry to every case (before the case's own entries), for
+example to run the matrix with another solver.
 """
 import argparse
 import concurrent.futures
 import math
 import os
+import re
+import shlex
 import subprocess
 import sys
 
@@ -83,13 +88,13 @@ CASES = [
 ]
 
 
-def run_case(binary, out, timeout, case):
+def run_case(binary, out, timeout, case, extra=()):
     name, _, overrides = case
     directory = os.path.join(out, name)
     os.makedirs(directory, exist_ok=True)
     command = [binary, BASE, "--quiet", "--overwrite", "--set", "Output/Directory=" + directory,
                "--set", "Output/VTU interval=0", "--set", "Output/Checkpoint interval=0"]
-    for o in COARSE + overrides:
+    for o in COARSE + list(extra) + overrides:
         command += ["--set", o]
     try:
         result = subprocess.run(command, capture_output=True, text=True, timeout=timeout,
@@ -104,7 +109,10 @@ def run_case(binary, out, timeout, case):
         series = read_csv(os.path.join(directory, "time_series.csv"))
         has_nan = any(not math.isfinite(float(v)) for r in series for v in r.values()) or \
             any(not math.isfinite(float(v)) for v in summary.values())
-        row.update(outcome="NaN in results" if has_nan else "ran to its end",
+        fallbacks = re.search(r"note: (\d+) solves of Supernodal_LDLT_single", result.stdout)
+        ran = "ran to its end" + (" (%s solves redone in double)" % fallbacks.group(1)
+                                  if fallbacks else "")
+        row.update(outcome="NaN in results" if has_nan else ran,
                    steps=summary["steps"], time=summary["final_time_s"],
                    volume="%+.2f%%" % (100 * float(summary["area_change_rel"])),
                    particles="%+d" % (int(summary["particles_final"]) - int(series[0]["particles"])),
@@ -126,17 +134,21 @@ def main():
     parser.add_argument("--timeout", type=float, default=1800)
     parser.add_argument("--only", default="")
     parser.add_argument("--table", default=os.path.join(ROOT, "doc", "extreme_cases.md"))
+    parser.add_argument("--set", action="append", default=[], metavar="ENTRY=VALUE",
+                        help="an entry for every case (repeatable)")
     args = parser.parse_args()
     cases = [c for c in CASES if not args.only or c[0] in args.only.split(",")]
     binary = os.path.join(args.build, "step-pfem")
 
     with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        rows = list(pool.map(lambda c: run_case(binary, args.out, args.timeout, c), cases))
+        rows = list(pool.map(lambda c: run_case(binary, args.out, args.timeout, c, args.set),
+                             cases))
 
     lines = ["# Extreme cases", "",
              "The coarse KCl test-1 column (h = 5 mm, dt_max = 5e-4 s, t/tau_c = 4, flow "
              "formulation b1 = 1.13) with one group of entries at an end of its range. "
-             "Written by `contrib/extreme_cases.py`. Machine: %s." % machine(), "",
+             "Written by `%s`. Machine: %s." % (
+                 shlex.join(["contrib/extreme_cases.py"] + sys.argv[1:]), machine()), "",
              "| case | what | outcome | steps | t [s] | step cuts | volume change "
              "| particle change | max velocity [m/s] |",
              "|---|---|---|---|---|---|---|---|---|"]

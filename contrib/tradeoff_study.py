@@ -5,7 +5,8 @@ Around a base point, every knob is varied one at a time (spacing, dt_max,
 discretisation, nonlinear tolerance, alpha, nonlinear solver, regularisation,
 remesh displacement, free-surface alpha, nonlinear velocity scale, volume
 correction, Newton fraction, maximum time step at rest, a fixed number of
-nonlinear iterations per step (iteration_limit: 0 solves to the tolerance);
+nonlinear iterations per step (iteration_limit: 0 solves to the tolerance),
+the precision of the direct solver's factor (factor);
 --grid full takes the product of the varied knobs' values instead). Each
 run writes one row of <out>/tradeoff.csv: wall time, steps, step cuts,
 nonlinear iterations, l_inf, h_inf, the profile difference to the reference run (the
@@ -87,6 +88,8 @@ def knobs(spacings, quick):
         ("newton", "Flow solver/Newton fraction", ["0", "0.5"], "0"),
         ("dt_rest", "Time stepping/Maximum time step at rest", ["0", "1e-3"], "0"),
         ("iteration_limit", iteration_limit, ["0", "3", "2"], "0"),
+        ("factor", "Flow solver/Direct solver package",
+         ["Supernodal_LDLT", "Supernodal_LDLT_single"], "Supernodal_LDLT"),
     ]
     if quick:
         all_knobs = [k for k in all_knobs if k[0] not in ("discretisation", "eps_min")]
@@ -142,7 +145,7 @@ def grid(all_knobs, full, vary=None, reference_from_varied=False, grid_values=No
 # the run labels, so that the runs made before them are still found.
 UNLABELLED_DEFAULTS = {"remesh": "0", "fs_alpha": "0", "v_scale": "0",
                        "volume_correction": "0", "newton": "0", "dt_rest": "0",
-                       "iteration_limit": "0"}
+                       "iteration_limit": "0", "factor": "Supernodal_LDLT"}
 
 
 def label(point):

@@ -373,7 +373,7 @@ namespace PFEM
   {
     set_problem(flow_problem);
     if (eigen)
-      eigen->pattern_analyzed = false;
+      eigen->forget_pattern();
 
     dof_handler.reinit(triangulation);
     dof_handler.distribute_dofs(fe);
@@ -1686,6 +1686,28 @@ namespace PFEM
 
 
 
+  namespace
+  {
+    /// The LDLT factors of the symmetric packages.
+    enum class LDLTFactor
+    {
+      eigen,
+      supernodal,
+      supernodal_single
+    };
+
+    LDLTFactor
+    ldlt_factor(const std::string &package)
+    {
+      if (package == "Supernodal_LDLT")
+        return LDLTFactor::supernodal;
+      if (package == "Supernodal_LDLT_single")
+        return LDLTFactor::supernodal_single;
+      return LDLTFactor::eigen;
+    }
+  } // namespace
+
+
   // Eigen's sparse direct solvers and the supernodal LDLT, on the (serial)
   // Epetra matrix in compressed rows. The symbolic analysis is kept across
   // the Picard iterations of a mesh.
@@ -1697,9 +1719,21 @@ namespace PFEM
 
     Eigen::SimplicialLDLT<ColumnMatrix, Eigen::Lower, Eigen::AMDOrdering<int>> ldlt;
     SparseLDLT                                                                 supernodal;
+    SparseLDLTSingle                                                           supernodal_single;
     Eigen::SparseLU<ColumnMatrix, Eigen::COLAMDOrdering<int>>                  lu;
     bool pattern_analyzed = false; ///< the symbolic analysis of this mesh is done
+    bool single_analyzed  = false; ///< the same, of the single-precision factor
     bool factorised       = false; ///< an LDLT factor of this mesh is held
+    /// Solves whose single-precision factor was replaced by the double one.
+    unsigned long single_precision_fallbacks = 0;
+
+    /// A new mesh: every symbolic analysis is redone.
+    void
+    forget_pattern()
+    {
+      pattern_analyzed = false;
+      single_analyzed  = false;
+    }
 
     /// A matrix in compressed rows, sorted by column (serial: local indices
     /// are global indices).
@@ -1753,39 +1787,49 @@ namespace PFEM
 
     /// LDLT of a symmetric matrix, analysing the pattern first on a new mesh.
     void
-    factorize_symmetric(const Rows &rows, const bool use_supernodal)
+    factorize_symmetric(const Rows &rows, const LDLTFactor kind)
     {
-      if (use_supernodal)
-        {
-          if (!pattern_analyzed)
-            {
-              supernodal.threads = factorisation_threads();
-              supernodal.analyze(rows.n, rows.row_start, rows.column);
-              pattern_analyzed = true;
-            }
-          try
-            {
-              supernodal.factorize(rows.value);
-            }
-          catch (const std::runtime_error &failure)
-            {
-              throw NumericalFailure(std::string("Supernodal LDLT: ") + failure.what());
-            }
-        }
+      if (kind == LDLTFactor::supernodal)
+        factorize_supernodal(supernodal, pattern_analyzed, rows);
+      else if (kind == LDLTFactor::supernodal_single)
+        factorize_supernodal(supernodal_single, single_analyzed, rows);
       else if (!factorize_with(ldlt, symmetric_columns(rows)))
         throw NumericalFailure("Eigen LDLT factorisation failed (matrix not "
                                "quasi-definite?)");
       factorised = true;
     }
 
+    template <typename Factor>
+    static void
+    factorize_supernodal(Factor &factor, bool &analyzed, const Rows &rows)
+    {
+      if (!analyzed)
+        {
+          factor.threads = factorisation_threads();
+          factor.analyze(rows.n, rows.row_start, rows.column);
+          analyzed = true;
+        }
+      try
+        {
+          factor.factorize(rows.value);
+        }
+      catch (const std::runtime_error &failure)
+        {
+          throw NumericalFailure(std::string("Supernodal LDLT: ") + failure.what());
+        }
+    }
+
     /// A^-1 r with the LDLT factor of factorize_symmetric().
     Eigen::VectorXd
-    apply_inverse(const Eigen::VectorXd &r, const bool use_supernodal) const
+    apply_inverse(const Eigen::VectorXd &r, const LDLTFactor kind) const
     {
-      if (!use_supernodal)
+      if (kind == LDLTFactor::eigen)
         return ldlt.solve(r);
       Eigen::VectorXd y(r.size());
-      supernodal.solve(r.data(), y.data());
+      if (kind == LDLTFactor::supernodal)
+        supernodal.solve(r.data(), y.data());
+      else
+        supernodal_single.solve(r.data(), y.data());
       return y;
     }
 
@@ -1955,10 +1999,8 @@ namespace PFEM
         return 0;
       }
 
-    const bool supernodal    = parameters.direct_solver_package == "Supernodal_LDLT";
-    const auto apply_inverse = [&](const Eigen::VectorXd &r) {
-      return e.apply_inverse(r, supernodal);
-    };
+    const LDLTFactor kind = ldlt_factor(parameters.direct_solver_package);
+    const auto apply_inverse = [&](const Eigen::VectorXd &r) { return e.apply_inverse(r, kind); };
 
     if (reuse_factor && e.factorised)
       if (const unsigned int iterations =
@@ -1971,9 +2013,36 @@ namespace PFEM
           iterations > 0)
         return iterations;
 
-    e.factorize_symmetric(rows, supernodal);
-    x = apply_inverse(b);
-    return refine_direct_solution(rows, b.data(), x.data(), apply_inverse, parameters);
+    const auto factorize_and_solve = [&](const LDLTFactor factor) {
+      const auto inverse = [&](const Eigen::VectorXd &r) { return e.apply_inverse(r, factor); };
+      e.factorize_symmetric(rows, factor);
+      x = inverse(b);
+      return refine_direct_solution(rows, b.data(), x.data(), inverse, parameters);
+    };
+    if (kind != LDLTFactor::supernodal_single)
+      return factorize_and_solve(kind);
+
+    // A single-precision factor that fails (a pivot out of float's range)
+    // or whose solution does not refine to the backward error is replaced
+    // by the double-precision one.
+    try
+      {
+        return factorize_and_solve(kind);
+      }
+    catch (const NumericalFailure &)
+      {
+        ++e.single_precision_fallbacks;
+        return parameters.max_refinement_steps + factorize_and_solve(LDLTFactor::supernodal);
+      }
+  }
+
+
+
+  template <int dim>
+  unsigned long
+  FlowSolver<dim>::single_precision_fallbacks() const
+  {
+    return eigen ? eigen->single_precision_fallbacks : 0;
   }
 
 

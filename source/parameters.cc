@@ -602,11 +602,19 @@ namespace PFEM
                         "Supernodal_LDLT",
                         Patterns::Selection(
                           "Amesos_Klu|Amesos_Mumps|Eigen_SparseLU|Eigen_LDLT|"
-                          "Supernodal_LDLT"),
+                          "Supernodal_LDLT|Supernodal_LDLT_single"),
                         "Sparse direct solver: Trilinos Amesos (KLU, MUMPS), "
                         "Eigen (supernodal LU; simplicial LDLT), or this "
                         "code's supernodal LDLT (multifrontal, dense blocks "
-                        "by Eigen). The LDLT packages need a symmetric "
+                        "by Eigen). Supernodal_LDLT_single holds that factor "
+                        "in single precision and refines each solution in "
+                        "double to Direct backward error (a solve whose "
+                        "refinement does not get there is redone with the "
+                        "double factor): on the first steps of the mesh-study "
+                        "column its solves take 5%, 20% and 26% less time at "
+                        "1.5, 0.75 and 0.375 mm, and the results differ by "
+                        "round-off (doc/benchmark_notes.md). The LDLT packages "
+                        "need a symmetric "
                         "quasi-definite system: P1-P1 with PSPG inertia "
                         "residual = false, or Taylor-Hood with finite bulk "
                         "modulus.");

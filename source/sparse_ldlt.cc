@@ -18,7 +18,9 @@ namespace PFEM
 {
   namespace
   {
-    using MatrixMap = Eigen::Map<Eigen::MatrixXd, 0, Eigen::OuterStride<>>;
+    template <typename Number>
+    using MatrixMap =
+      Eigen::Map<Eigen::Matrix<Number, Eigen::Dynamic, Eigen::Dynamic>, 0, Eigen::OuterStride<>>;
 
     /// AMD order of the symmetric pattern: permuted k is original order[k].
     std::vector<int>
@@ -335,19 +337,20 @@ namespace PFEM
     /// Dense LDL^T of the m x ns panel of the front F, right-looking,
     /// column by column: L11, D and L21 in place, and W = L21 D (column k of
     /// the panel before its division by d_k) for the update F22 - L21 W^T.
+    template <typename Number>
     void
-    factorize_panel(MatrixMap &F, MatrixMap &W, const int ns)
+    factorize_panel(MatrixMap<Number> &F, MatrixMap<Number> &W, const int ns)
     {
       const int m  = F.rows();
       const int nu = m - ns;
       for (int k = 0; k < ns; ++k)
         {
-          const double d = F(k, k);
-          if (!(std::isfinite(d) && d != 0.))
+          const Number d = F(k, k);
+          if (!(std::isfinite(d) && d != Number(0)))
             throw std::runtime_error("zero or non-finite pivot in the LDL^T factorisation");
           for (int j = k + 1; j < ns; ++j)
             {
-              const double l = F(j, k) / d;
+              const Number l = F(j, k) / d;
               F.col(j).segment(j, m - j) -= l * F.col(k).segment(j, m - j);
             }
           if (nu > 0)
@@ -361,14 +364,18 @@ namespace PFEM
     /// products), which takes fewer instructions than Eigen's triangular
     /// matrix product on most fronts, or as one blocked product (fronts
     /// with at least blocked_update_rows rows below the pivots).
+    template <typename Number>
     void
-    update_front(MatrixMap &F, const MatrixMap &W, const int ns, const bool blocked)
+    update_front(MatrixMap<Number>       &F,
+                 const MatrixMap<Number> &W,
+                 const int                ns,
+                 const bool               blocked)
     {
       const int  nu  = F.rows() - ns;
       const auto L21 = F.bottomLeftCorner(nu, ns);
       auto       F22 = F.bottomRightCorner(nu, nu);
       if (blocked)
-        F22.triangularView<Eigen::Lower>() -= L21 * W.transpose();
+        F22.template triangularView<Eigen::Lower>() -= L21 * W.transpose();
       else
         for (int c = 0; c < nu; ++c)
           F22.col(c).tail(nu - c).noalias() -= L21.bottomRows(nu - c) * W.row(c).transpose();
@@ -379,8 +386,10 @@ namespace PFEM
 
   // The symbolic phase: the order and the supernodes on the graph of the
   // column groups, then everything in unknowns.
-  void
-  SparseLDLT::analyze(const int n_rows, const int *row_start_in, const int *column)
+  std::size_t
+  SupernodalStructure::analyze_structure(const int  n_rows,
+                                         const int *row_start_in,
+                                         const int *column)
   {
     n = n_rows;
     const GroupGraph       groups      = group_graph(n, row_start_in, column);
@@ -394,9 +403,18 @@ namespace PFEM
       set_supernode_rows(group_first, first_group, below.start, below.groups);
     locate_front_entries(set_lower_triangle(row_start_in, column), below.children);
     set_children(below.children);
-    factor.resize(factor_start.back());
     schedule_threads(front_work());
+    return largest_front;
+  }
 
+
+  template <typename Number>
+  void
+  BasicSparseLDLT<Number>::analyze(const int n_rows, const int *row_start_in, const int *column)
+  {
+    const std::size_t largest_front = analyze_structure(n_rows, row_start_in, column);
+    factor.resize(factor_start.back());
+    kept_values.resize(kept_size);
     workspaces.resize(subtree_roots.empty() ? 1 : threads);
     for (Workspace &workspace : workspaces)
       {
@@ -407,7 +425,8 @@ namespace PFEM
 
 
   std::vector<int>
-  SparseLDLT::set_permutation(const std::vector<int> &group_start, const std::vector<int> &order)
+  SupernodalStructure::set_permutation(const std::vector<int> &group_start,
+                                       const std::vector<int> &order)
   {
     const int        n_groups = order.size();
     std::vector<int> group_first(n_groups + 1, 0);
@@ -422,10 +441,10 @@ namespace PFEM
 
 
   std::size_t
-  SparseLDLT::set_supernode_rows(const std::vector<int> &group_first,
-                                 const std::vector<int> &first_group,
-                                 const std::vector<int> &below_start,
-                                 const std::vector<int> &below)
+  SupernodalStructure::set_supernode_rows(const std::vector<int> &group_first,
+                                          const std::vector<int> &first_group,
+                                          const std::vector<int> &below_start,
+                                          const std::vector<int> &below)
   {
     const int n_supernodes = first_group.size() - 1;
     first_column.resize(n_supernodes + 1);
@@ -452,7 +471,7 @@ namespace PFEM
 
 
   std::vector<int>
-  SparseLDLT::set_lower_triangle(const int *row_start_in, const int *column)
+  SupernodalStructure::set_lower_triangle(const int *row_start_in, const int *column)
   {
     std::vector<int> unknown_inverse(n);
     for (int k = 0; k < n; ++k)
@@ -475,8 +494,8 @@ namespace PFEM
 
 
   void
-  SparseLDLT::locate_front_entries(const std::vector<int>              &lower_row,
-                                   const std::vector<std::vector<int>> &child_lists)
+  SupernodalStructure::locate_front_entries(const std::vector<int>              &lower_row,
+                                            const std::vector<std::vector<int>> &child_lists)
   {
     const int        n_supernodes = first_column.size() - 1;
     std::vector<int> position_in_front(n);
@@ -499,7 +518,7 @@ namespace PFEM
 
 
   void
-  SparseLDLT::set_children(const std::vector<std::vector<int>> &child_lists)
+  SupernodalStructure::set_children(const std::vector<std::vector<int>> &child_lists)
   {
     children_start.assign(1, 0);
     children.clear();
@@ -514,7 +533,7 @@ namespace PFEM
   // Work of a front: its pivot panel, its update matrix and the sums into
   // it, in multiply-adds.
   std::vector<double>
-  SparseLDLT::front_work() const
+  SupernodalStructure::front_work() const
   {
     const int           n_supernodes = first_column.size() - 1;
     std::vector<double> work(n_supernodes);
@@ -535,7 +554,7 @@ namespace PFEM
   // estimated time: the work above the subtrees plus that of the busiest
   // thread, if each thread takes the next subtree, most work first.
   void
-  SparseLDLT::schedule_threads(const std::vector<double> &work)
+  SupernodalStructure::schedule_threads(const std::vector<double> &work)
   {
     const int n_supernodes = work.size();
     subtree_roots.clear();
@@ -563,7 +582,7 @@ namespace PFEM
 
   // Supernodes are in postorder: a subtree is a range ending at its root.
   std::vector<double>
-  SparseLDLT::work_of_subtrees(const std::vector<double> &work, std::vector<int> &parent)
+  SupernodalStructure::work_of_subtrees(const std::vector<double> &work, std::vector<int> &parent)
   {
     const int           n_supernodes = work.size();
     std::vector<double> subtree_work(work);
@@ -588,10 +607,10 @@ namespace PFEM
   // the estimated time of that schedule (the total work if no split is
   // faster).
   double
-  SparseLDLT::choose_subtrees(const std::vector<double> &work,
-                              const std::vector<double> &subtree_work,
-                              const std::vector<int>    &parent,
-                              const double               total_work)
+  SupernodalStructure::choose_subtrees(const std::vector<double> &work,
+                                       const std::vector<double> &subtree_work,
+                                       const std::vector<int>    &parent,
+                                       const double               total_work)
   {
     std::vector<int> candidates, above;
     for (unsigned int s = 0; s < work.size(); ++s)
@@ -630,7 +649,7 @@ namespace PFEM
   // The chosen subtrees, most work first, their roots and the supernodes
   // above them; and the storage of the updates those two kinds keep.
   void
-  SparseLDLT::assign_roles(const std::vector<double> &subtree_work)
+  SupernodalStructure::assign_roles(const std::vector<double> &subtree_work)
   {
     std::sort(subtree_roots.begin(), subtree_roots.end(), [&](const int a, const int b) {
       return subtree_work[a] > subtree_work[b];
@@ -649,13 +668,14 @@ namespace PFEM
           kept_start[s] = size;
           size += std::size_t(update_size(s)) * update_size(s);
         }
-    kept_values.resize(size);
+    kept_size = size;
   }
 
 
 
+  template <typename Number>
   void
-  SparseLDLT::factorize(const double *value)
+  BasicSparseLDLT<Number>::factorize(const double *value)
   {
     const int n_supernodes = first_column.size() - 1;
     for (Workspace &workspace : workspaces)
@@ -704,48 +724,53 @@ namespace PFEM
 
 
 
+  template <typename Number>
   void
-  SparseLDLT::factorize_supernode(const int s, const double *value, Workspace &workspace)
+  BasicSparseLDLT<Number>::factorize_supernode(const int     s,
+                                               const double *value,
+                                               Workspace    &workspace)
   {
     const int ns = pivot_count(s);
     const int m  = front_size(s);
     const int nu = update_size(s);
 
     assemble_front(s, value, workspace);
-    MatrixMap F(workspace.front.data(), m, m, Eigen::OuterStride<>(m));
-    MatrixMap W(workspace.block.data(), nu, ns, Eigen::OuterStride<>(std::max(nu, 1)));
+    MatrixMap<Number> F(workspace.front.data(), m, m, Eigen::OuterStride<>(m));
+    MatrixMap<Number> W(workspace.block.data(), nu, ns, Eigen::OuterStride<>(std::max(nu, 1)));
     factorize_panel(F, W, ns);
     if (nu > 0)
       {
         update_front(F, W, ns, nu >= blocked_update_rows);
         keep_update(s, workspace);
       }
-    MatrixMap(factor.data() + factor_start[s], m, ns, Eigen::OuterStride<>(m)) = F.leftCols(ns);
+    MatrixMap<Number>(factor.data() + factor_start[s], m, ns, Eigen::OuterStride<>(m)) =
+      F.leftCols(ns);
   }
 
 
   // The front: this supernode's columns of A plus its children's updates,
   // the last child's first (as they come off the stack).
+  template <typename Number>
   void
-  SparseLDLT::assemble_front(const int s, const double *value, Workspace &workspace)
+  BasicSparseLDLT<Number>::assemble_front(const int s, const double *value, Workspace &workspace)
   {
-    std::vector<double> &front = workspace.front;
+    std::vector<Number> &front = workspace.front;
     const int            first = first_column[s];
     const int            ns    = pivot_count(s);
     const int            m     = front_size(s);
     const int            nu    = update_size(s);
 
-    MatrixMap F(front.data(), m, m, Eigen::OuterStride<>(m));
+    MatrixMap<Number> F(front.data(), m, m, Eigen::OuterStride<>(m));
     for (int c = 0; c < ns; ++c)
       F.col(c).tail(m - c).setZero();
-    F.bottomRightCorner(nu, nu).triangularView<Eigen::Lower>().setZero();
+    F.bottomRightCorner(nu, nu).template triangularView<Eigen::Lower>().setZero();
     for (int e = lower_start[first]; e < lower_start[first + ns]; ++e)
-      front[front_index[e]] += value[lower_source[e]];
+      front[front_index[e]] += Number(value[lower_source[e]]);
     for (int k = children_start[s + 1] - 1; k >= children_start[s]; --k)
       {
         const int     c    = children[k];
         const int     size = update_size(c);
-        const double *U;
+        const Number *U;
         if (role[c] != Role::in_subtree)
           U = kept_values.data() + kept_start[c];
         else
@@ -756,7 +781,7 @@ namespace PFEM
         const int *position = position_in_parent.data() + row_start[c + 1] - size;
         for (int a = 0; a < size; ++a)
           {
-            double *column = front.data() + std::size_t(position[a]) * m;
+            Number *column = front.data() + std::size_t(position[a]) * m;
             for (int b = a; b < size; ++b)
               column[position[b]] += U[a * size + b];
           }
@@ -766,39 +791,42 @@ namespace PFEM
 
   // The update matrix of supernode s (the lower triangle of the front's
   // F22, by columns): on its thread's stack, or in kept_values.
+  template <typename Number>
   void
-  SparseLDLT::keep_update(const int s, Workspace &workspace)
+  BasicSparseLDLT<Number>::keep_update(const int s, Workspace &workspace)
   {
     const int ns = pivot_count(s);
     const int m  = front_size(s);
     const int nu = update_size(s);
 
-    double *U;
+    Number *U;
     if (role[s] != Role::in_subtree)
       U = kept_values.data() + kept_start[s];
     else
       {
-        std::vector<double> &update_values = workspace.update_values;
+        std::vector<Number> &update_values = workspace.update_values;
         std::size_t         &value_top     = workspace.value_top;
         if (update_values.size() < value_top + std::size_t(nu) * nu)
           update_values.resize(2 * (value_top + std::size_t(nu) * nu));
         U = update_values.data() + value_top;
         value_top += std::size_t(nu) * nu;
       }
-    const MatrixMap F(workspace.front.data(), m, m, Eigen::OuterStride<>(m));
+    const MatrixMap<Number> F(workspace.front.data(), m, m, Eigen::OuterStride<>(m));
     for (int a = 0; a < nu; ++a)
       std::copy(&F(ns + a, ns + a), &F(ns + a, ns + a) + (nu - a), U + a * nu + a);
   }
 
 
 
+  template <typename Number>
   void
-  SparseLDLT::solve(const double *b, double *x) const
+  BasicSparseLDLT<Number>::solve(const double *b, double *x) const
   {
-    const int       n_supernodes = first_column.size() - 1;
-    Eigen::VectorXd y(n), gathered;
+    using Matrix = Eigen::Matrix<Number, Eigen::Dynamic, Eigen::Dynamic>;
+    const int                                n_supernodes = first_column.size() - 1;
+    Eigen::Matrix<Number, Eigen::Dynamic, 1> y(n), gathered;
     for (int k = 0; k < n; ++k)
-      y[k] = b[permutation[k]];
+      y[k] = Number(b[permutation[k]]);
 
     // L y = b, supernode by supernode.
     for (int s = 0; s < n_supernodes; ++s)
@@ -806,9 +834,9 @@ namespace PFEM
         const int  first = first_column[s], ns = pivot_count(s);
         const int  m   = front_size(s);
         const int *row = rows.data() + row_start[s];
-        const Eigen::Map<const Eigen::MatrixXd> L(factor.data() + factor_start[s], m, ns);
+        const Eigen::Map<const Matrix> L(factor.data() + factor_start[s], m, ns);
         auto ys = y.segment(first, ns);
-        L.topRows(ns).triangularView<Eigen::UnitLower>().solveInPlace(ys);
+        L.topRows(ns).template triangularView<Eigen::UnitLower>().solveInPlace(ys);
         gathered.noalias() = L.bottomRows(m - ns) * ys;
         for (int t = ns; t < m; ++t)
           y[row[t]] -= gathered[t - ns];
@@ -826,13 +854,13 @@ namespace PFEM
         const int  first = first_column[s], ns = pivot_count(s);
         const int  m   = front_size(s);
         const int *row = rows.data() + row_start[s];
-        const Eigen::Map<const Eigen::MatrixXd> L(factor.data() + factor_start[s], m, ns);
+        const Eigen::Map<const Matrix> L(factor.data() + factor_start[s], m, ns);
         gathered.resize(m - ns);
         for (int t = ns; t < m; ++t)
           gathered[t - ns] = y[row[t]];
         auto ys = y.segment(first, ns);
         ys.noalias() -= L.bottomRows(m - ns).transpose() * gathered;
-        L.topRows(ns).triangularView<Eigen::UnitLower>().transpose().solveInPlace(ys);
+        L.topRows(ns).template triangularView<Eigen::UnitLower>().transpose().solveInPlace(ys);
       }
     for (int k = 0; k < n; ++k)
       x[permutation[k]] = y[k];
@@ -841,7 +869,7 @@ namespace PFEM
 
 
   std::size_t
-  SparseLDLT::factor_entries() const
+  SupernodalStructure::factor_entries() const
   {
     std::size_t entries = 0;
     for (std::size_t s = 0; s + 1 < first_column.size(); ++s)
@@ -852,4 +880,8 @@ namespace PFEM
       }
     return entries;
   }
+
+
+  template class BasicSparseLDLT<double>;
+  template class BasicSparseLDLT<float>;
 } // namespace PFEM

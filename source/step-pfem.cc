@@ -1084,7 +1084,8 @@ namespace PFEM
                       "isolated",
                       "front_x_m",
                       "height_at_wall_m",
-                      "remeshed"};
+                      "remeshed",
+                      "linear_iterations"};
     const std::string file = parameters.output.directory + "/time_series.csv";
     if (options.restart)
       {
@@ -1349,6 +1350,11 @@ namespace PFEM
       std::cout << "  " << name << " = " << value << std::endl;
 
     write_profile(deposit);
+    if (const unsigned long fallbacks = flow_solver.single_precision_fallbacks())
+      std::cout << "note: " << fallbacks
+                << " solves of Supernodal_LDLT_single did not refine to Flow solver/Direct "
+                   "backward error and were redone with the double-precision factor"
+                << std::endl;
     const bool checks_passed = print_checks(parameters.checks, rows);
 
     rows.emplace_back("wall_time_s", summary_number(wall_time_before + segment_time));
@@ -1613,7 +1619,8 @@ namespace PFEM
                            double(n_isolated_material()),
                            deposit.runout,
                            deposit.height_at_wall,
-                           double(remeshed)});
+                           double(remeshed),
+                           double(report.linear_iterations)});
   }
 } // namespace PFEM
 

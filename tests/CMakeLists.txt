@@ -62,6 +62,19 @@ add_test(NAME step_pfem_rest_step_never_flowed
           --set "Checks/Bounds=steps >= 691; steps <= 691; max_displacement_m <= 2.5e-5"
           --set "Output/Directory=rest_step_never_flowed" --overwrite
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# The factor in single precision, refined in double to the backward error
+# 1e-12: the coarse collapse of tests/column_collapse_coarse.prm must end
+# where the double factor's does (that test's output: 4 444 iterations, l_inf
+# 0.18674423 m, h_inf 0.074973063 m) to 7 digits, with no solve redone in
+# double.
+add_test(NAME step_pfem_single_precision_factor
+  COMMAND step-pfem ${CMAKE_CURRENT_SOURCE_DIR}/column_collapse_coarse.prm
+          --set "Flow solver/Direct solver package=Supernodal_LDLT_single"
+          --set "Checks/Bounds=nonlinear_iterations >= 4444; nonlinear_iterations <= 4444; l_inf_m >= 0.1867441; l_inf_m <= 0.1867443; h_inf_m >= 0.07497305; h_inf_m <= 0.07497307"
+          --set "Output/Directory=single_precision_factor" --overwrite
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(step_pfem_single_precision_factor PROPERTIES
+  FAIL_REGULAR_EXPRESSION "redone with the double-precision factor")
 # A preset file read after the scene sets the bounds (printed as "check ...")
 # and an end time of 10 steps; --set comes last and cuts it to 3 steps.
 add_test(NAME step_pfem_preset

@@ -8,7 +8,8 @@
 // supernodes only, two threads (whose solution must be bit for bit that of
 // one), and a zero pivot, which must be reported. Iterative
 // refinement (refine_solution) must repair a factor made inaccurate by a
-// small pivot, and report the backward error when it may not refine.
+// small pivot, and report the backward error when it may not refine; and
+// it must bring a factor in single precision to double's accuracy.
 
 #include <pfem/sparse_ldlt.h>
 
@@ -142,8 +143,9 @@ namespace
 
   /// x_exact (a fixed smooth vector) and the solution of A x = A x_exact
   /// by a new factorisation.
+  template <typename Solver>
   std::pair<std::vector<double>, std::vector<double>>
-  solve_known_system(SparseLDLT &solver, const CompressedRows &A)
+  solve_known_system(Solver &solver, const CompressedRows &A)
   {
     std::vector<double> x_exact(A.n);
     for (int i = 0; i < A.n; ++i)
@@ -155,18 +157,26 @@ namespace
     return {x_exact, x};
   }
 
-  /// Relative error of the solution of A x = A x_exact.
+  /// |x - x_exact| / |x_exact| (2-norms).
   double
-  solution_error(SparseLDLT &solver, const CompressedRows &A)
+  relative_error(const std::vector<double> &x, const std::vector<double> &x_exact)
   {
-    const auto [x_exact, x] = solve_known_system(solver, A);
     double error = 0., norm = 0.;
-    for (int i = 0; i < A.n; ++i)
+    for (int i = 0; i < int(x.size()); ++i)
       {
         error += (x[i] - x_exact[i]) * (x[i] - x_exact[i]);
         norm += x_exact[i] * x_exact[i];
       }
     return std::sqrt(error / norm);
+  }
+
+  /// Relative error of the solution of A x = A x_exact.
+  template <typename Solver>
+  double
+  solution_error(Solver &solver, const CompressedRows &A)
+  {
+    const auto [x_exact, x] = solve_known_system(solver, A);
+    return relative_error(x, x_exact);
   }
 
   void
@@ -268,6 +278,32 @@ namespace
     return {none, refined};
   }
 
+  /// The factor in single precision: its solution is accurate to about
+  /// 1e-7 (not to double's round-off), and refinement in double brings the
+  /// backward error to 1e-12 and the solution to double's accuracy.
+  void
+  check_single_precision(const std::string &name, const Entries &K)
+  {
+    const CompressedRows A = compress(K);
+    SparseLDLTSingle     solver;
+    solver.analyze(A.n, A.row_start.data(), A.column.data());
+    auto [x_exact, x]  = solve_known_system(solver, A);
+    const double plain = relative_error(x, x_exact);
+    dealii::deallog << name << ", single precision: relative error between 1e-10 and 1e-4: "
+                    << PFEMTests::check(plain > 1e-10 && plain < 1e-4) << std::endl;
+
+    const std::vector<double> b       = multiply(A, x_exact);
+    const auto                inverse = [&](const double *r, double *dx) { solver.solve(r, dx); };
+    const Refinement          refined = refine_solution(
+      A.n, A.row_start.data(), A.column.data(), A.value.data(), b.data(), x.data(), inverse, 1e-12, 5);
+    dealii::deallog << name << ", single precision refined: backward error at most 1e-12 in 1 to "
+                    << "5 steps: "
+                    << PFEMTests::check(refined.backward_error <= 1e-12 && refined.steps >= 1 &&
+                                        refined.steps <= 5)
+                    << ", relative error below 1e-10: "
+                    << PFEMTests::check(relative_error(x, x_exact) < 1e-10) << std::endl;
+  }
+
   void
   check_refinement()
   {
@@ -310,4 +346,5 @@ main()
                   << PFEMTests::check(zero_pivot_reported(50, 2)) << std::endl;
 
   check_refinement();
+  check_single_precision("grid 20x20 with Dirichlet nodes", saddle_point_matrix(20, 20, 0, true));
 }

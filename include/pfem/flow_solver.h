@@ -200,6 +200,12 @@ namespace PFEM
       return dof_handler.n_dofs();
     }
 
+    /// Solves of Direct solver package = Supernodal_LDLT_single whose
+    /// refinement did not reach Direct backward error, so that they were
+    /// redone with the double-precision factor.
+    unsigned long
+    single_precision_fallbacks() const;
+
   private:
     /// The time-step coefficients and the FEValues of a new problem.
     void

@@ -149,6 +149,7 @@ namespace PFEM
       symmetric_package() const
       {
         return direct_solver_package == "Supernodal_LDLT" ||
+               direct_solver_package == "Supernodal_LDLT_single" ||
                direct_solver_package == "Eigen_LDLT";
       }
 

@@ -10,38 +10,17 @@
 namespace PFEM
 {
   /**
-   * Multifrontal supernodal LDL^T factorisation, without pivoting, of a
-   * sparse symmetric matrix given in compressed rows (both triangles
-   * stored, columns sorted in each row). Meant for the symmetric
-   * quasi-definite P1-P1 system [A B^T; B -C] (A and C positive definite),
-   * which has an LDL^T factorisation for every symmetric ordering.
-   *
-   * analyze() computes a fill-reducing order (AMD), the elimination tree,
-   * and the supernodes (columns of L with the same structure, which the
-   * numerical phase treats as dense blocks); it depends only on the
-   * pattern. factorize() may then be called for any values on that
-   * pattern, solve() for any right-hand side.
-   *
-   * With threads > 1 (set before analyze()), the threads of factorize()
-   * share out disjoint subtrees of the elimination tree, and the
-   * supernodes above them follow on one thread. Every front is summed and
-   * factorised in the same order as with one thread, so the factor is bit
-   * for bit the same for any number of threads.
+   * The symbolic phase of a multifrontal supernodal LDL^T factorisation,
+   * without pivoting, of a sparse symmetric matrix given in compressed rows
+   * (both triangles stored, columns sorted in each row): a fill-reducing
+   * order (AMD), the elimination tree, the supernodes (columns of L with
+   * the same structure, which the numerical phase treats as dense blocks)
+   * and the threads' schedule. It depends only on the pattern, and is the
+   * same for a factor in any precision (BasicSparseLDLT).
    */
-  class SparseLDLT
+  class SupernodalStructure
   {
   public:
-    void
-    analyze(int n, const int *row_start, const int *column);
-
-    /// Throws std::runtime_error on a zero or non-finite pivot.
-    void
-    factorize(const double *value);
-
-    /// x = A^-1 b; x and b may be the same array.
-    void
-    solve(const double *b, double *x) const;
-
     bool
     analyzed() const
     {
@@ -82,7 +61,11 @@ namespace PFEM
     int blocked_update_rows = std::numeric_limits<int>::max();
 #endif
 
-  private:
+  protected:
+    /// The symbolic phase; returns the largest front's size.
+    std::size_t
+    analyze_structure(int n, const int *row_start, const int *column);
+
     int n = 0;
 
     // Order: permuted index k is original index permutation[k].
@@ -98,7 +81,6 @@ namespace PFEM
     // block at factor_start[s] (diagonal entries: D).
     std::vector<int>         first_column, row_start, rows;
     std::vector<std::size_t> factor_start;
-    std::vector<double>      factor;
 
     // Where the lower entries of A go in their supernode's front, and
     // where the rows of a supernode below its pivots go in its parent's.
@@ -107,32 +89,22 @@ namespace PFEM
     // Children of each supernode, ascending.
     std::vector<int> children_start, children;
 
-    // Work space of the numerical phase: one per thread. Update matrices of
-    // supernodes whose parent is not yet factorised are on a stack, the
-    // children of the next supernode on top.
-    struct Workspace
-    {
-      std::vector<double> front, block, update_values;
-      std::size_t         value_top = 0;
-    };
-    std::vector<Workspace> workspaces;
-
     // The threads' schedule: the roots of the subtrees that the threads
     // share out, most work first (a subtree of root r is the supernodes
     // subtree_first[r] .. r), and the supernodes above them. Those two
-    // kinds keep their update matrices in kept_values (from kept_start)
-    // instead of on a thread's stack.
+    // kinds keep their update matrices in the factor's kept values (from
+    // kept_start, kept_size in all) instead of on a thread's stack.
     enum class Role : char
     {
       in_subtree,
       subtree_root,
       above_subtrees
     };
-    std::vector<int>                 subtree_roots, subtree_first, top_supernodes;
-    std::vector<Role>                role;
-    std::vector<std::size_t>         kept_start;
-    std::vector<double>              kept_values;
-    double                           thread_speedup = 1.;
+    std::vector<int>         subtree_roots, subtree_first, top_supernodes;
+    std::vector<Role>        role;
+    std::vector<std::size_t> kept_start;
+    std::size_t              kept_size      = 0;
+    double                   thread_speedup = 1.;
 
     /// Pivots (columns of L) of supernode s.
     int
@@ -157,7 +129,9 @@ namespace PFEM
       return front_size(s) - pivot_count(s);
     }
 
-    // The parts of analyze() that set members, in the order it calls them.
+  private:
+    // The parts of analyze_structure() that set members, in the order it
+    // calls them.
 
     /// The permutation of the unknowns from the order of their groups;
     /// returns the first unknown of each ordered group.
@@ -198,6 +172,61 @@ namespace PFEM
                     const double               total_work);
     void
     assign_roles(const std::vector<double> &subtree_work);
+  };
+
+
+  /**
+   * Multifrontal supernodal LDL^T factorisation, without pivoting, of a
+   * sparse symmetric matrix given in compressed rows (both triangles
+   * stored, columns sorted in each row), with its factor held in Number
+   * (double or float). Meant for the symmetric quasi-definite P1-P1 system
+   * [A B^T; B -C] (A and C positive definite), which has an LDL^T
+   * factorisation for every symmetric ordering.
+   *
+   * analyze() runs the symbolic phase (SupernodalStructure) on the
+   * pattern. factorize() may then be called for any values on that
+   * pattern, solve() for any right-hand side. Values, right-hand sides
+   * and solutions are double in either precision; a float factor does its
+   * arithmetic in float, so its solutions are accurate to about 1e-7 times
+   * the condition number and are meant to be refined (refine_solution).
+   *
+   * With threads > 1 (set before analyze()), the threads of factorize()
+   * share out disjoint subtrees of the elimination tree, and the
+   * supernodes above them follow on one thread. Every front is summed and
+   * factorised in the same order as with one thread, so the factor is bit
+   * for bit the same for any number of threads.
+   */
+  template <typename Number>
+  class BasicSparseLDLT : public SupernodalStructure
+  {
+  public:
+    void
+    analyze(int n, const int *row_start, const int *column);
+
+    /// Throws std::runtime_error on a zero or non-finite pivot.
+    void
+    factorize(const double *value);
+
+    /// x = A^-1 b; x and b may be the same array.
+    void
+    solve(const double *b, double *x) const;
+
+  private:
+    std::vector<Number> factor;
+
+    // Work space of the numerical phase: one per thread. Update matrices of
+    // supernodes whose parent is not yet factorised are on a stack, the
+    // children of the next supernode on top.
+    struct Workspace
+    {
+      std::vector<Number> front, block, update_values;
+      std::size_t         value_top = 0;
+    };
+    std::vector<Workspace> workspaces;
+
+    // The update matrices of the subtree roots and of the supernodes above
+    // them (from kept_start).
+    std::vector<Number> kept_values;
 
     void
     factorize_supernode(int s, const double *value, Workspace &workspace);
@@ -206,6 +235,12 @@ namespace PFEM
     void
     keep_update(int s, Workspace &workspace);
   };
+
+  /// The factor in double precision: the default.
+  using SparseLDLT = BasicSparseLDLT<double>;
+  /// The factor in single precision: half the memory traffic of the dense
+  /// front updates, solutions to be refined in double.
+  using SparseLDLTSingle = BasicSparseLDLT<float>;
 
 
   struct Refinement
