@@ -75,6 +75,19 @@ add_test(NAME step_pfem_single_precision_factor
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties(step_pfem_single_precision_factor PROPERTIES
   FAIL_REGULAR_EXPRESSION "redone with the double-precision factor")
+# Taylor-Hood water is too badly conditioned for a float factor: 44 of the
+# 50 solves of tests/dam_break_taylor_hood.prm do not refine to the backward
+# error and are redone with the double factor, which must give that test's
+# output (front 0.080283504 m, max velocity 0.85875057 m/s) to 8 digits.
+add_test(NAME step_pfem_single_precision_fallback
+  COMMAND step-pfem ${CMAKE_CURRENT_SOURCE_DIR}/dam_break_taylor_hood.prm
+          --set "Flow solver/Direct solver package=Supernodal_LDLT_single"
+          --set "Checks/Bounds=front_x_m >= 0.080283499; front_x_m <= 0.080283509; max_velocity_m_s >= 0.85875052; max_velocity_m_s <= 0.85875062"
+          --set "Output/Directory=single_precision_fallback" --overwrite
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(step_pfem_single_precision_fallback PROPERTIES
+  PASS_REGULAR_EXPRESSION "note: 44 solves of Supernodal_LDLT_single did not refine"
+  FAIL_REGULAR_EXPRESSION "a check of Checks/Bounds failed")
 # A preset file read after the scene sets the bounds (printed as "check ...")
 # and an end time of 10 steps; --set comes last and cuts it to 3 steps.
 add_test(NAME step_pfem_preset
@@ -84,7 +97,8 @@ add_test(NAME step_pfem_preset
           --set "Output/Print interval=0" --overwrite
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties(step_pfem_preset PROPERTIES
-  PASS_REGULAR_EXPRESSION "check steps <= 3: yes")
+  PASS_REGULAR_EXPRESSION "check steps <= 3: yes"
+  FAIL_REGULAR_EXPRESSION "a check of Checks/Bounds failed")
 pfem_expect_failure(step_pfem_set_bad_value
   "--set 'Remeshing/Alpha=abc': The string <abc> does not match"
   ${CMAKE_CURRENT_SOURCE_DIR}/hydrostatic_column.prm --set Remeshing/Alpha=abc)
