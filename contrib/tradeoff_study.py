@@ -6,7 +6,8 @@ discretisation, nonlinear tolerance, alpha, nonlinear solver, regularisation,
 remesh displacement, free-surface alpha, nonlinear velocity scale, volume
 correction, Newton fraction, maximum time step at rest, a fixed number of
 nonlinear iterations per step (iteration_limit: 0 solves to the tolerance),
-the precision of the direct solver's factor (factor);
+the precision of the direct solver's factor (factor) and the backward error
+its solutions are refined to (backward_error);
 --grid full takes the product of the varied knobs' values instead). Each
 run writes one row of <out>/tradeoff.csv: wall time, steps, step cuts,
 nonlinear iterations, l_inf, h_inf, the profile difference to the reference run (the
@@ -90,6 +91,8 @@ def knobs(spacings, quick):
         ("iteration_limit", iteration_limit, ["0", "3", "2"], "0"),
         ("factor", "Flow solver/Direct solver package",
          ["Supernodal_LDLT", "Supernodal_LDLT_single"], "Supernodal_LDLT"),
+        # Matters for the float factor only (--grid full --vary factor,backward_error).
+        ("backward_error", "Flow solver/Direct backward error", ["1e-12", "1e-6"], "1e-12"),
     ]
     if quick:
         all_knobs = [k for k in all_knobs if k[0] not in ("discretisation", "eps_min")]
@@ -145,7 +148,8 @@ def grid(all_knobs, full, vary=None, reference_from_varied=False, grid_values=No
 # the run labels, so that the runs made before them are still found.
 UNLABELLED_DEFAULTS = {"remesh": "0", "fs_alpha": "0", "v_scale": "0",
                        "volume_correction": "0", "newton": "0", "dt_rest": "0",
-                       "iteration_limit": "0", "factor": "Supernodal_LDLT"}
+                       "iteration_limit": "0", "factor": "Supernodal_LDLT",
+                       "backward_error": "1e-12"}
 
 
 def label(point):

@@ -636,7 +636,11 @@ namespace PFEM
                         "LDLT packages (no pivoting): after each solve, the normwise "
                         "backward error |b - A x| / (|A| |x| + |b|) must be at most "
                         "this; iterative refinement with the factor brings it there, "
-                        "else the solve fails (a numerical failure).");
+                        "else the solve fails (a numerical failure). A float factor "
+                        "(Supernodal_LDLT_single) gives 1e-8 to 1e-6 before "
+                        "refinement: 1e-6 skips its refinement (faster solves, "
+                        "more step cuts in nearly rigid material; "
+                        "doc/benchmark_notes.md).");
       prm.declare_entry("Maximum refinement steps",
                         "5",
                         Patterns::Integer(0, 100),
