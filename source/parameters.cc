@@ -611,7 +611,7 @@ namespace PFEM
                         "double to Direct backward error (a solve whose "
                         "refinement does not get there is redone with the "
                         "double factor): on the first steps of the mesh-study "
-                        "column its solves take 5%, 20% and 26% less time at "
+                        "column its solves take 7%, 22% and 25% less time at "
                         "1.5, 0.75 and 0.375 mm, and the results differ by "
                         "round-off (doc/benchmark_notes.md). The LDLT packages "
                         "need a symmetric "
