@@ -109,9 +109,10 @@ def run_case(binary, out, timeout, case, extra=()):
         series = read_csv(os.path.join(directory, "time_series.csv"))
         has_nan = any(not math.isfinite(float(v)) for r in series for v in r.values()) or \
             any(not math.isfinite(float(v)) for v in summary.values())
-        fallbacks = re.search(r"note: (\d+) solves of Supernodal_LDLT_single", result.stdout)
-        ran = "ran to its end" + (" (%s solves redone in double)" % fallbacks.group(1)
-                                  if fallbacks else "")
+        fallbacks = re.search(r"note: on (\d+) meshes a solve of Supernodal_LDLT_single",
+                              result.stdout)
+        ran = "ran to its end" + (" (%s meshes fell back to the double factor)" %
+                                  fallbacks.group(1) if fallbacks else "")
         row.update(outcome="NaN in results" if has_nan else ran,
                    steps=summary["steps"], time=summary["final_time_s"],
                    volume="%+.2f%%" % (100 * float(summary["area_change_rel"])),

@@ -1686,28 +1686,6 @@ namespace PFEM
 
 
 
-  namespace
-  {
-    /// The LDLT factors of the symmetric packages.
-    enum class LDLTFactor
-    {
-      eigen,
-      supernodal,
-      supernodal_single
-    };
-
-    LDLTFactor
-    ldlt_factor(const std::string &package)
-    {
-      if (package == "Supernodal_LDLT")
-        return LDLTFactor::supernodal;
-      if (package == "Supernodal_LDLT_single")
-        return LDLTFactor::supernodal_single;
-      return LDLTFactor::eigen;
-    }
-  } // namespace
-
-
   // Eigen's sparse direct solvers and the supernodal LDLT, on the (serial)
   // Epetra matrix in compressed rows. The symbolic analysis is kept across
   // the Picard iterations of a mesh.
@@ -1724,15 +1702,17 @@ namespace PFEM
     bool pattern_analyzed = false; ///< the symbolic analysis of this mesh is done
     bool single_analyzed  = false; ///< the same, of the single-precision factor
     bool factorised       = false; ///< an LDLT factor of this mesh is held
-    /// Solves whose single-precision factor was replaced by the double one.
+    bool single_failed    = false; ///< the float factor failed on this mesh
+    /// Meshes on which the single-precision factor was replaced by the double one.
     unsigned long single_precision_fallbacks = 0;
 
-    /// A new mesh: every symbolic analysis is redone.
+    /// A new mesh: every symbolic analysis is redone, the float factor tried again.
     void
     forget_pattern()
     {
       pattern_analyzed = false;
       single_analyzed  = false;
+      single_failed    = false;
     }
 
     /// A matrix in compressed rows, sorted by column (serial: local indices
@@ -1787,11 +1767,11 @@ namespace PFEM
 
     /// LDLT of a symmetric matrix, analysing the pattern first on a new mesh.
     void
-    factorize_symmetric(const Rows &rows, const LDLTFactor kind)
+    factorize_symmetric(const Rows &rows, const DirectSolverPackage package)
     {
-      if (kind == LDLTFactor::supernodal)
+      if (package == DirectSolverPackage::supernodal_ldlt)
         factorize_supernodal(supernodal, pattern_analyzed, rows);
-      else if (kind == LDLTFactor::supernodal_single)
+      else if (package == DirectSolverPackage::supernodal_ldlt_single)
         factorize_supernodal(supernodal_single, single_analyzed, rows);
       else if (!factorize_with(ldlt, symmetric_columns(rows)))
         throw NumericalFailure("Eigen LDLT factorisation failed (matrix not "
@@ -1821,12 +1801,12 @@ namespace PFEM
 
     /// A^-1 r with the LDLT factor of factorize_symmetric().
     Eigen::VectorXd
-    apply_inverse(const Eigen::VectorXd &r, const LDLTFactor kind) const
+    apply_inverse(const Eigen::VectorXd &r, const DirectSolverPackage package) const
     {
-      if (kind == LDLTFactor::eigen)
+      if (package == DirectSolverPackage::eigen_ldlt)
         return ldlt.solve(r);
       Eigen::VectorXd y(r.size());
-      if (kind == LDLTFactor::supernodal)
+      if (package == DirectSolverPackage::supernodal_ldlt)
         supernodal.solve(r.data(), y.data());
       else
         supernodal_single.solve(r.data(), y.data());
@@ -1966,7 +1946,7 @@ namespace PFEM
       if (refinement.backward_error > parameters.direct_backward_error)
         {
           std::ostringstream text;
-          text << parameters.direct_solver_package << ": backward error "
+          text << package_name(parameters.direct_solver_package) << ": backward error "
                << refinement.backward_error << " after " << refinement.steps
                << " refinement steps, above Flow solver/Direct "
                << "backward error = " << parameters.direct_backward_error
@@ -1999,8 +1979,10 @@ namespace PFEM
         return 0;
       }
 
-    const LDLTFactor kind = ldlt_factor(parameters.direct_solver_package);
-    const auto apply_inverse = [&](const Eigen::VectorXd &r) { return e.apply_inverse(r, kind); };
+    const DirectSolverPackage package = parameters.direct_solver_package;
+    const auto                apply_inverse = [&](const Eigen::VectorXd &r) {
+      return e.apply_inverse(r, package);
+    };
 
     if (reuse_factor && e.factorised)
       if (const unsigned int iterations =
@@ -2013,26 +1995,30 @@ namespace PFEM
           iterations > 0)
         return iterations;
 
-    const auto factorize_and_solve = [&](const LDLTFactor factor) {
+    const auto factorize_and_solve = [&](const DirectSolverPackage factor) {
       const auto inverse = [&](const Eigen::VectorXd &r) { return e.apply_inverse(r, factor); };
       e.factorize_symmetric(rows, factor);
       x = inverse(b);
       return refine_direct_solution(rows, b.data(), x.data(), inverse, parameters);
     };
-    if (kind != LDLTFactor::supernodal_single)
-      return factorize_and_solve(kind);
+    if (package != DirectSolverPackage::supernodal_ldlt_single)
+      return factorize_and_solve(package);
 
     // A single-precision factor that fails (a pivot out of float's range)
     // or whose solution does not refine to the backward error is replaced
-    // by the double-precision one.
+    // by the double-precision one, for the rest of the mesh.
+    constexpr DirectSolverPackage double_factor = DirectSolverPackage::supernodal_ldlt;
+    if (e.single_failed)
+      return factorize_and_solve(double_factor);
     try
       {
-        return factorize_and_solve(kind);
+        return factorize_and_solve(package);
       }
     catch (const NumericalFailure &)
       {
+        e.single_failed = true;
         ++e.single_precision_fallbacks;
-        return parameters.max_refinement_steps + factorize_and_solve(LDLTFactor::supernodal);
+        return parameters.max_refinement_steps + factorize_and_solve(double_factor);
       }
   }
 
@@ -2059,8 +2045,7 @@ namespace PFEM
     equilibrate_system(/*recompute_scaling=*/!reuse_factor);
 
     unsigned int iterations = 0;
-    if (parameters.linear_solver == LinearSolverKind::direct &&
-        parameters.direct_solver_package.rfind("Amesos_", 0) != 0)
+    if (parameters.linear_solver == LinearSolverKind::direct && !parameters.amesos_package())
       iterations = solve_with_eigen(reuse_factor);
     else if (parameters.linear_solver == LinearSolverKind::direct)
       {
@@ -2071,7 +2056,7 @@ namespace PFEM
         TrilinosWrappers::SolverDirect solver(
           control,
           TrilinosWrappers::SolverDirect::AdditionalData(
-            false, parameters.direct_solver_package));
+            false, package_name(parameters.direct_solver_package)));
         solver.solve(system_matrix, solution, system_rhs);
       }
     else

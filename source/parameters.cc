@@ -15,6 +15,35 @@ namespace PFEM
 {
   namespace
   {
+    /// Flow solver/Direct solver package: the names and what they select.
+    const std::vector<std::pair<std::string, DirectSolverPackage>> direct_solver_packages = {
+      {"Amesos_Klu", DirectSolverPackage::amesos_klu},
+      {"Amesos_Mumps", DirectSolverPackage::amesos_mumps},
+      {"Eigen_SparseLU", DirectSolverPackage::eigen_sparse_lu},
+      {"Eigen_LDLT", DirectSolverPackage::eigen_ldlt},
+      {"Supernodal_LDLT", DirectSolverPackage::supernodal_ldlt},
+      {"Supernodal_LDLT_single", DirectSolverPackage::supernodal_ldlt_single}};
+
+    /// The package names as a Patterns::Selection.
+    std::string
+    direct_solver_package_names()
+    {
+      std::string names;
+      for (const auto &[name, package] : direct_solver_packages)
+        names += (names.empty() ? "" : "|") + name;
+      return names;
+    }
+
+    DirectSolverPackage
+    direct_solver_package_named(const std::string &name)
+    {
+      for (const auto &[package_name, package] : direct_solver_packages)
+        if (package_name == name)
+          return package;
+      throw InputError("Flow solver/Direct solver package = " + name +
+                       " is not allowed: must be one of " + direct_solver_package_names());
+    }
+
     /// A number as the messages print it.
     std::string
     number_text(const double value)
@@ -600,9 +629,7 @@ namespace PFEM
                         "(doc/benchmark_notes.md).");
       prm.declare_entry("Direct solver package",
                         "Supernodal_LDLT",
-                        Patterns::Selection(
-                          "Amesos_Klu|Amesos_Mumps|Eigen_SparseLU|Eigen_LDLT|"
-                          "Supernodal_LDLT|Supernodal_LDLT_single"),
+                        Patterns::Selection(direct_solver_package_names()),
                         "Sparse direct solver: Trilinos Amesos (KLU, MUMPS), "
                         "Eigen (supernodal LU; simplicial LDLT), or this "
                         "code's supernodal LDLT (multifrontal, dense blocks "
@@ -610,8 +637,8 @@ namespace PFEM
                         "in single precision and refines each solution in "
                         "double to Direct backward error (a solve whose "
                         "refinement does not get there is redone with the "
-                        "double factor): on the first steps of the mesh-study "
-                        "column its solves take 7%, 22% and 25% less time at "
+                        "double factor, as are the mesh's later solves): on "
+                        "the first steps of the mesh-study column its solves take 7%, 22% and 25% less time at "
                         "1.5, 0.75 and 0.375 mm, and the results differ by "
                         "round-off (doc/benchmark_notes.md). The LDLT packages "
                         "need a symmetric "
@@ -896,7 +923,8 @@ namespace PFEM
       solver.linear_solver = linear_solver == "iterative" ? LinearSolverKind::iterative :
                              linear_solver == "block AMG" ? LinearSolverKind::block_amg :
                                                             LinearSolverKind::direct;
-      solver.direct_solver_package = prm.get("Direct solver package");
+      solver.direct_solver_package =
+        direct_solver_package_named(prm.get("Direct solver package"));
       solver.reuse_factorisation   = prm.get_bool("Reuse factorisation");
       solver.linear_tolerance      = prm.get_double("Linear tolerance");
       solver.linear_reduction      = prm.get_double("Linear reduction");
@@ -1046,7 +1074,8 @@ namespace PFEM
               "must be 0 with Discretisation = Taylor-Hood (the Newton term is P1-P1 only)");
       if (solver.linear_solver == LinearSolverKind::direct && solver.symmetric_package() &&
           solver.discretisation == Discretisation::p1p1_pspg && solver.pspg_inertia_residual)
-        throw InputError("Flow solver/Direct solver package = " + solver.direct_solver_package +
+        throw InputError("Flow solver/Direct solver package = " +
+                         package_name(solver.direct_solver_package) +
                          " needs a symmetric system: set Flow solver/PSPG inertia residual = false");
     }
 
@@ -1076,6 +1105,18 @@ namespace PFEM
                 "must be > 0 when Scene/Normalised end time is used (tau_c = sqrt(H/g))");
     }
   } // namespace
+
+
+
+  std::string
+  package_name(const DirectSolverPackage package)
+  {
+    for (const auto &[name, value] : direct_solver_packages)
+      if (value == package)
+        return name;
+    AssertThrow(false, dealii::ExcInternalError());
+    return "";
+  }
 
 
   void

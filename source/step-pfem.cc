@@ -1351,9 +1351,10 @@ namespace PFEM
 
     write_profile(deposit);
     if (const unsigned long fallbacks = flow_solver.single_precision_fallbacks())
-      std::cout << "note: " << fallbacks
-                << " solves of Supernodal_LDLT_single did not refine to Flow solver/Direct "
-                   "backward error and were redone with the double-precision factor"
+      std::cout << "note: on " << fallbacks
+                << " meshes a solve of Supernodal_LDLT_single did not refine to Flow "
+                   "solver/Direct backward error; it and the mesh's later solves used the "
+                   "double-precision factor"
                 << std::endl;
     const bool checks_passed = print_checks(parameters.checks, rows);
 

@@ -71,15 +71,18 @@ namespace
     Vector<double>  solution;
   };
 
+  constexpr DirectSolverPackage supernodal = DirectSolverPackage::supernodal_ldlt;
+  constexpr DirectSolverPackage eigen_package = DirectSolverPackage::eigen_ldlt;
+
   Result
   solve_channel(const bool anderson,
-                const std::string &package = "Supernodal_LDLT",
-                const bool         reuse_factorisation = false,
-                const bool         reassemble_viscous_only = true,
-                const double       velocity_scale          = 0.,
-                const double       newton_fraction         = 0.,
-                const double       min_strain_rate         = 1e-3,
-                const LinearSolverKind linear_solver           = LinearSolverKind::direct)
+                const DirectSolverPackage package                 = supernodal,
+                const bool                reuse_factorisation     = false,
+                const bool                reassemble_viscous_only = true,
+                const double              velocity_scale          = 0.,
+                const double              newton_fraction         = 0.,
+                const double              min_strain_rate         = 1e-3,
+                const LinearSolverKind    linear_solver           = LinearSolverKind::direct)
   {
     Triangulation<dim> triangulation;
     GridGenerator::subdivided_hyper_rectangle_with_simplices(
@@ -184,9 +187,9 @@ main(int argc, char **argv)
     d -= anderson.solution;
     return d.l2_norm() / anderson.solution.l2_norm();
   };
-  const Result eigen_ldlt = solve_channel(true, "Eigen_LDLT");
-  const Result reuse      = solve_channel(true, "Supernodal_LDLT", true);
-  const Result reuse_eigen = solve_channel(true, "Eigen_LDLT", true);
+  const Result eigen_ldlt = solve_channel(true, eigen_package);
+  const Result reuse      = solve_channel(true, supernodal, true);
+  const Result reuse_eigen = solve_channel(true, eigen_package, true);
   deallog << "Eigen_LDLT and Supernodal_LDLT agree to 1e-8: "
           << PFEMTests::check(eigen_ldlt.report.converged && relative_change(eigen_ldlt) < 1e-8)
           << std::endl;
@@ -198,7 +201,7 @@ main(int argc, char **argv)
 
   // Reassembling every term (the stored fixed terms plus the viscous block
   // are the same system up to round-off): the same iterations and solution.
-  const Result full_assembly = solve_channel(true, "Supernodal_LDLT", false, false);
+  const Result full_assembly = solve_channel(true, supernodal, false, false);
   deallog << "Full reassembly: same iterations, agrees to 1e-10: "
           << PFEMTests::check(full_assembly.report.nonlinear_iterations ==
                                 anderson.report.nonlinear_iterations &&
@@ -206,8 +209,8 @@ main(int argc, char **argv)
           << std::endl;
 
   // The floor of the velocity norm in the stopping test.
-  const Result small_scale = solve_channel(true, "Supernodal_LDLT", false, true, 1e-6);
-  const Result large_scale = solve_channel(true, "Supernodal_LDLT", false, true, 100.);
+  const Result small_scale = solve_channel(true, supernodal, false, true, 1e-6);
+  const Result large_scale = solve_channel(true, supernodal, false, true, 100.);
   deallog << "Velocity scale 1e-6 m/s: same iterations: "
           << PFEMTests::check(small_scale.report.nonlinear_iterations ==
                               anderson.report.nonlinear_iterations)
@@ -223,9 +226,9 @@ main(int argc, char **argv)
   // converges quadratically: at most half the Picard iterations. At the
   // scenes' eps_min = 1e-3 full Newton cycles, and kappa = 0.5 still saves
   // Picard iterations. Every run reaches the Picard solution.
-  const Result smooth_picard = solve_channel(false, "Supernodal_LDLT", false, true, 0., 0., 0.1);
-  const Result smooth_newton = solve_channel(false, "Supernodal_LDLT", false, true, 0., 1., 0.1);
-  const Result damped_newton = solve_channel(false, "Supernodal_LDLT", false, true, 0., 0.5);
+  const Result smooth_picard = solve_channel(false, supernodal, false, true, 0., 0., 0.1);
+  const Result smooth_newton = solve_channel(false, supernodal, false, true, 0., 1., 0.1);
+  const Result damped_newton = solve_channel(false, supernodal, false, true, 0., 0.5);
   const auto   distance      = [](const Result &a, const Result &b) {
     Vector<double> d = a.solution;
     d -= b.solution;
@@ -252,7 +255,7 @@ main(int argc, char **argv)
 
   // The iterative block AMG solver, to a tight tolerance, gives the direct
   // solver's Picard iterates.
-  const Result amg = solve_channel(true, "Supernodal_LDLT", false, true, 0., 0., 1e-3,
+  const Result amg = solve_channel(true, supernodal, false, true, 0., 0., 1e-3,
                                    LinearSolverKind::block_amg);
   deallog << "block AMG: " << amg.report.nonlinear_iterations << " iterations, "
           << "within 2 of the direct solver's, agrees to 1e-6: "

@@ -56,7 +56,7 @@ namespace
     parameters.nonlinear_tolerance      = 1e-8;
     parameters.max_nonlinear_iterations = 20;
     parameters.anderson_acceleration    = false;
-    parameters.direct_solver_package    = "Amesos_Klu";
+    parameters.direct_solver_package    = DirectSolverPackage::amesos_klu;
     return parameters;
   }
 

@@ -200,9 +200,9 @@ namespace PFEM
       return dof_handler.n_dofs();
     }
 
-    /// Solves of Direct solver package = Supernodal_LDLT_single whose
-    /// refinement did not reach Direct backward error, so that they were
-    /// redone with the double-precision factor.
+    /// Meshes on which a solve of Direct solver package =
+    /// Supernodal_LDLT_single did not refine to Direct backward error, so
+    /// that it and the mesh's later solves used the double-precision factor.
     unsigned long
     single_precision_fallbacks() const;
 

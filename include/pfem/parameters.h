@@ -45,6 +45,21 @@ namespace PFEM
     block_amg  ///< FGMRES, block preconditioner with AMG (Trilinos ML)
   };
 
+  /// Flow solver/Direct solver package.
+  enum class DirectSolverPackage
+  {
+    amesos_klu,            ///< Trilinos Amesos KLU (LU with pivoting)
+    amesos_mumps,          ///< Trilinos Amesos MUMPS
+    eigen_sparse_lu,       ///< Eigen's supernodal LU
+    eigen_ldlt,            ///< Eigen's simplicial LDL^T
+    supernodal_ldlt,       ///< this code's supernodal LDL^T (sparse_ldlt.h)
+    supernodal_ldlt_single ///< the same with a float factor, refined in double
+  };
+
+  /// The name of a package as the parameter file spells it.
+  std::string
+  package_name(DirectSolverPackage package);
+
   enum class FailurePolicy
   {
     cut_step, ///< halve the step and retry, down to the minimum step
@@ -148,9 +163,17 @@ namespace PFEM
       bool
       symmetric_package() const
       {
-        return direct_solver_package == "Supernodal_LDLT" ||
-               direct_solver_package == "Supernodal_LDLT_single" ||
-               direct_solver_package == "Eigen_LDLT";
+        return direct_solver_package == DirectSolverPackage::eigen_ldlt ||
+               direct_solver_package == DirectSolverPackage::supernodal_ldlt ||
+               direct_solver_package == DirectSolverPackage::supernodal_ldlt_single;
+      }
+
+      /// The packages reached through Trilinos Amesos.
+      bool
+      amesos_package() const
+      {
+        return direct_solver_package == DirectSolverPackage::amesos_klu ||
+               direct_solver_package == DirectSolverPackage::amesos_mumps;
       }
 
       Discretisation   discretisation;
@@ -168,7 +191,7 @@ namespace PFEM
       unsigned int     anderson_depth;        ///< iterates kept by Anderson
       double           newton_fraction; ///< share of d mu / d eps_dot in the matrix
       LinearSolverKind linear_solver;
-      std::string      direct_solver_package;
+      DirectSolverPackage direct_solver_package;
       bool             reuse_factorisation; ///< LDL^T packages: see parameters.cc
       double           linear_tolerance;
       double           linear_reduction; ///< block AMG: of the warm start's residual
