@@ -8,13 +8,16 @@
 3. The column collapse at 1.5 mm: the first --column-steps steps of KCl
    test 1 (overhead ratio) and, with --full-column, the whole mesh-study
    column (one run, not repeated), also with a kept mesh
-   (--remesh-displacements) and larger steps at rest (--rest-time-steps).
+   (--remesh-displacements) and larger steps at rest (--rest-time-steps),
+   and with each --column-variant (a label and parameter entries, for
+   example the single-precision factor).
 All on one thread, with Output/Timing on; reads timing.csv, summary.csv and
 the peak resident memory (/usr/bin/time -v).
 
 Usage: contrib/benchmark.py [--build build] [--end-time 0.05] [--cases 39,77]
                             [--repeat 3] [--column-steps 150] [--full-column]
                             [--remesh-displacements 0.25] [--rest-time-steps 1e-3]
+                            [--column-variant "LABEL|Section/Entry=value|..."]...
 """
 import argparse
 import csv
@@ -139,50 +142,69 @@ def koshizuka_table(binary, workdir):
     return lines
 
 
+def prm_entries(assignments):
+    """Parameter-file text that sets each "Section/Entry=value" of assignments."""
+    text = ""
+    for assignment in assignments:
+        path, value = assignment.split("=", 1)
+        *sections, entry = path.split("/")
+        text += "".join(f"subsection {name}\n" for name in sections) + \
+            f"  set {entry} = {value}\n" + "end\n" * len(sections)
+    return text
+
+
 def column_table(binary, workdir, column_steps, full_column, remesh_displacements,
-                 rest_time_steps):
+                 rest_time_steps, column_variants):
     """Issue 4's column targets: the overhead ratio (step wall time over
     linear-solve time) on the first steps of KCl test 1, and optionally the
     whole mesh-study column at 1.5 mm against the 60 s target. Each case runs
     with a remesh every step, then with each of remesh_displacements (the
     mesh kept until a particle has moved that fraction of h); the whole
     column also with each of rest_time_steps (the maximum time step once the
-    deposit is at rest)."""
+    deposit is at rest), and, remeshing every step with the first of
+    rest_time_steps, with each of column_variants ("LABEL|Section/Entry=value|...")."""
     lines = ["", "## Column collapse", "",
              f"Flow formulation, 1.5 mm, one thread; KCl test 1: fastest of {REPEAT} runs, "
              "the mesh-study column: one run. "
              "Overhead ratio: wall time of the steps over the time of their linear solves "
              "(target of issue 4: at most 1.5).", "",
-             "| scene | remesh displacement | dt at rest [s] | steps | remeshes | "
+             "| scene | variant | remesh displacement | dt at rest [s] | steps | remeshes | "
              "nonlinear iterations | l_inf [mm] | h_inf [mm] | " + " | ".join(COLUMN_PHASES) +
              " | total [s] | overhead ratio | peak RSS [MB] |",
-             "|" + "---|" * (len(COLUMN_PHASES) + 11)]
-    scenes = [("kcl_test01",
-               f"subsection Time stepping\n  set Maximum steps = {column_steps}\nend\n", REPEAT,
-               [0.])]
+             "|" + "---|" * (len(COLUMN_PHASES) + 12)]
+    steps_limit = f"subsection Time stepping\n  set Maximum steps = {column_steps}\nend\n"
+    runs = [("kcl_test01", "", steps_limit, REPEAT, f, 0.) for f in [0.] + remesh_displacements]
     if full_column:
-        scenes.append(("mesh_study_1p5mm", "", 1, [0.] + rest_time_steps))
-    for name, extra, repeat, rest_steps in scenes:
-        for f, rest in itertools.product([0.] + remesh_displacements, rest_steps):
-            scene = os.path.join(ROOT, "prm", "column_collapse", name + ".prm")
-            more = extra + "subsection Output\n  set VTU interval = 0\nend\n" + \
-                f"subsection Remeshing\n  set Remesh displacement = {f:g}\nend\n" + \
-                f"subsection Time stepping\n  set Maximum time step at rest = {rest:g}\nend\n"
-            outdir = os.path.join(workdir, f"{name}_{f:g}_{rest:g}")
-            summary, timing, rss_kb = run_scene(binary, scene, outdir, more, repeat)
-            total = float(timing["total"])
-            ratio = total / float(timing["3c linear solve"])
-            lines.append(
-                f"| {name}{'' if name != 'kcl_test01' else f' (first {column_steps} steps)'}"
-                f" | {f:g} | {f'{rest:g}' if rest > 0 else 'off'}"
-                f" | {summary['steps']} | {summary['remeshes']}"
-                f" | {summary['nonlinear_iterations']}"
-                f" | {1e3 * float(summary['l_inf_m']):.1f} | {1e3 * float(summary['h_inf_m']):.1f}"
-                " | " + " | ".join(f"{float(timing.get(p, 0.)):.2f}" for p in COLUMN_PHASES) +
-                f" | {total:.1f} | {ratio:.2f} | {rss_kb / 1024:.0f} |")
-            print(f"{name}, remesh displacement {f:g}, dt at rest {rest:g}: {total:.1f} s, "
-                  f"overhead ratio {ratio:.2f}", flush=True)
-    lines += ["", "Remeshes: new meshes (Delaunay, alpha shape, DoFs) after the first one "
+        runs += [("mesh_study_1p5mm", "", "", 1, f, rest)
+                 for f, rest in itertools.product([0.] + remesh_displacements,
+                                                  [0.] + rest_time_steps)]
+        first_rest = rest_time_steps[0] if rest_time_steps else 0.
+        for variant in column_variants:
+            label, *assignments = variant.split("|")
+            runs.append(("mesh_study_1p5mm", label, prm_entries(assignments), 1, 0., first_rest))
+    for index, (name, label, extra, repeat, f, rest) in enumerate(runs):
+        scene = os.path.join(ROOT, "prm", "column_collapse", name + ".prm")
+        more = extra + "subsection Output\n  set VTU interval = 0\nend\n" + \
+            f"subsection Remeshing\n  set Remesh displacement = {f:g}\nend\n" + \
+            f"subsection Time stepping\n  set Maximum time step at rest = {rest:g}\nend\n"
+        outdir = os.path.join(workdir, f"{name}_{index}")
+        summary, timing, rss_kb = run_scene(binary, scene, outdir, more, repeat)
+        total = float(timing["total"])
+        ratio = total / float(timing["3c linear solve"])
+        lines.append(
+            f"| {name}{'' if name != 'kcl_test01' else f' (first {column_steps} steps)'}"
+            f" | {label or 'none'} | {f:g} | {f'{rest:g}' if rest > 0 else 'off'}"
+            f" | {summary['steps']} | {summary['remeshes']}"
+            f" | {summary['nonlinear_iterations']}"
+            f" | {1e3 * float(summary['l_inf_m']):.1f} | {1e3 * float(summary['h_inf_m']):.1f}"
+            " | " + " | ".join(f"{float(timing.get(p, 0.)):.2f}" for p in COLUMN_PHASES) +
+            f" | {total:.1f} | {ratio:.2f} | {rss_kb / 1024:.0f} |")
+        print(f"{name} {label}, remesh displacement {f:g}, dt at rest {rest:g}: {total:.1f} s, "
+              f"overhead ratio {ratio:.2f}", flush=True)
+    lines += ["", "Variant: none, or the entries of a `--column-variant`:"] + \
+        [f"- {v.split('|')[0]}: `" + "`, `".join(v.split("|")[1:]) + "`"
+         for v in (column_variants if full_column else [])] + \
+        ["", "Remeshes: new meshes (Delaunay, alpha shape, DoFs) after the first one "
               "(`remeshes` of summary.csv); with a remesh displacement f > 0 the other steps "
               "move the last mesh with the particles (`Remeshing/Remesh displacement`). "
               "dt at rest: `Time stepping/Maximum time step at rest` (off: dt_max "
@@ -218,6 +240,9 @@ def main():
     parser.add_argument("--remesh-displacements", default="0.25",
                         help="column cases also run with these Remeshing/Remesh displacement "
                              "values (comma-separated; empty: none)")
+    parser.add_argument("--column-variant", action="append", default=[],
+                        help="with --full-column, the whole column also runs with these "
+                             "entries: \"LABEL|Section/Entry=value|...\" (repeatable)")
     args = parser.parse_args()
     globals()["REPEAT"] = args.repeat
 
@@ -229,7 +254,8 @@ def main():
         koshizuka = koshizuka_table(binary, workdir)
         column = column_table(binary, workdir, args.column_steps, args.full_column,
                               [float(f) for f in args.remesh_displacements.split(",") if f],
-                              [float(r) for r in args.rest_time_steps.split(",") if r])
+                              [float(r) for r in args.rest_time_steps.split(",") if r],
+                              args.column_variant)
         for label, variant in VARIANTS.items():
             for n in cases:
                 h, summary, timing, rss_kb = run_case(binary, n, args.end_time, workdir,
@@ -253,7 +279,8 @@ def main():
              (f" --remesh-displacements {args.remesh_displacements}"
               if args.remesh_displacements != "0.25" else "") +
              (f" --rest-time-steps {args.rest_time_steps}"
-              if args.full_column and args.rest_time_steps != "1e-3" else "") + "`", "",
+              if args.full_column and args.rest_time_steps != "1e-3" else "") +
+             "".join(f' --column-variant "{v}"' for v in args.column_variant) + "`", "",
              f"Milliseconds per time step (mean over the run), by phase, of the fastest of "
              f"{REPEAT} runs of each case:", ""]
     header = ["solver", "a/h", "h [mm]", "material particles", "mesh nodes", "cells",

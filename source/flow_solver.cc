@@ -1979,8 +1979,16 @@ namespace PFEM
         return 0;
       }
 
-    const DirectSolverPackage package = parameters.direct_solver_package;
-    const auto                apply_inverse = [&](const Eigen::VectorXd &r) {
+    // A single-precision factor that fails (a pivot out of float's range)
+    // or whose solution does not refine to the backward error is replaced
+    // by the double-precision one, for the rest of the mesh.
+    constexpr DirectSolverPackage double_factor = DirectSolverPackage::supernodal_ldlt;
+    const DirectSolverPackage     package =
+      parameters.direct_solver_package == DirectSolverPackage::supernodal_ldlt_single &&
+          e.single_failed ?
+            double_factor :
+            parameters.direct_solver_package;
+    const auto apply_inverse = [&](const Eigen::VectorXd &r) {
       return e.apply_inverse(r, package);
     };
 
@@ -2003,13 +2011,6 @@ namespace PFEM
     };
     if (package != DirectSolverPackage::supernodal_ldlt_single)
       return factorize_and_solve(package);
-
-    // A single-precision factor that fails (a pivot out of float's range)
-    // or whose solution does not refine to the backward error is replaced
-    // by the double-precision one, for the rest of the mesh.
-    constexpr DirectSolverPackage double_factor = DirectSolverPackage::supernodal_ldlt;
-    if (e.single_failed)
-      return factorize_and_solve(double_factor);
     try
       {
         return factorize_and_solve(package);
