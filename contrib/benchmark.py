@@ -142,11 +142,20 @@ def koshizuka_table(binary, workdir):
     return lines
 
 
-def prm_entries(assignments):
-    """Parameter-file text that sets each "Section/Entry=value" of assignments."""
+def parse_variant(text, option):
+    """'LABEL|Entry=value|...' -> (LABEL, [(Entry, value), ...]); exits with a
+    message naming option when an entry has no '='."""
+    label, *entries = text.split("|")
+    pairs = [tuple(part.strip() for part in entry.split("=", 1)) for entry in entries]
+    if any(len(pair) != 2 for pair in pairs):
+        sys.exit("%s %r: expected LABEL|Entry=value|..." % (option, text))
+    return label, pairs
+
+
+def prm_entries(pairs):
+    """Parameter-file text that sets each (Section/.../Entry, value) of pairs."""
     text = ""
-    for assignment in assignments:
-        path, value = assignment.split("=", 1)
+    for path, value in pairs:
         *sections, entry = path.split("/")
         text += "".join(f"subsection {name}\n" for name in sections) + \
             f"  set {entry} = {value}\n" + "end\n" * len(sections)
@@ -179,9 +188,8 @@ def column_table(binary, workdir, column_steps, full_column, remesh_displacement
                  for f, rest in itertools.product([0.] + remesh_displacements,
                                                   [0.] + rest_time_steps)]
         first_rest = rest_time_steps[0] if rest_time_steps else 0.
-        for variant in column_variants:
-            label, *assignments = variant.split("|")
-            runs.append(("mesh_study_1p5mm", label, prm_entries(assignments), 1, 0., first_rest))
+        for label, pairs in column_variants:
+            runs.append(("mesh_study_1p5mm", label, prm_entries(pairs), 1, 0., first_rest))
     for index, (name, label, extra, repeat, f, rest) in enumerate(runs):
         scene = os.path.join(ROOT, "prm", "column_collapse", name + ".prm")
         more = extra + "subsection Output\n  set VTU interval = 0\nend\n" + \
@@ -202,8 +210,8 @@ def column_table(binary, workdir, column_steps, full_column, remesh_displacement
         print(f"{name} {label}, remesh displacement {f:g}, dt at rest {rest:g}: {total:.1f} s, "
               f"overhead ratio {ratio:.2f}", flush=True)
     lines += ["", "Variant: none, or the entries of a `--column-variant`:"] + \
-        [f"- {v.split('|')[0]}: `" + "`, `".join(v.split("|")[1:]) + "`"
-         for v in (column_variants if full_column else [])] + \
+        [f"- {label}: `" + "`, `".join(f"{path}={value}" for path, value in pairs) + "`"
+         for label, pairs in (column_variants if full_column else [])] + \
         ["", "Remeshes: new meshes (Delaunay, alpha shape, DoFs) after the first one "
               "(`remeshes` of summary.csv); with a remesh displacement f > 0 the other steps "
               "move the last mesh with the particles (`Remeshing/Remesh displacement`). "
@@ -255,7 +263,8 @@ def main():
         column = column_table(binary, workdir, args.column_steps, args.full_column,
                               [float(f) for f in args.remesh_displacements.split(",") if f],
                               [float(r) for r in args.rest_time_steps.split(",") if r],
-                              args.column_variant)
+                              [parse_variant(v, "--column-variant")
+                               for v in args.column_variant])
         for label, variant in VARIANTS.items():
             for n in cases:
                 h, summary, timing, rss_kb = run_case(binary, n, args.end_time, workdir,

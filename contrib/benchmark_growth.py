@@ -37,22 +37,6 @@ def mesh_study_scene(tag):
     return os.path.join(ROOT, "prm", "column_collapse", "mesh_study_%s.prm" % tag)
 
 
-def parse_solver(text):
-    """'LABEL|Entry=value|...' -> (LABEL, [(Entry, value), ...])."""
-    label, *entries = text.split("|")
-    pairs = [tuple(part.strip() for part in entry.split("=", 1)) for entry in entries]
-    if any(len(pair) != 2 for pair in pairs):
-        sys.exit("--solver %r: expected LABEL|Entry=value|..." % text)
-    return label, pairs
-
-
-def flow_solver_entries(pairs):
-    if not pairs:
-        return ""
-    return ("subsection Flow solver\n" +
-            "".join("  set %s = %s\n" % pair for pair in pairs) + "end\n")
-
-
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--build", default=os.path.join(ROOT, "build"))
@@ -69,8 +53,11 @@ def main():
         sys.exit("--threads %d: must be at least 1" % args.threads)
     laws = [l for l in LAWS if l[0] in args.laws.split(",")]
     if args.solver:
-        laws = [("%s, %s" % (law, label), extra + flow_solver_entries(entries))
-                for law, extra in laws for label, entries in map(parse_solver, args.solver)]
+        variants = [benchmark.parse_variant(text, "--solver") for text in args.solver]
+        laws = [("%s, %s" % (law, label),
+                 extra + benchmark.prm_entries(("Flow solver/" + entry, value)
+                                               for entry, value in entries))
+                for law, extra in laws for label, entries in variants]
     binary = os.path.join(args.build, "step-pfem")
 
     lines = ["# Growth of the cost with the particle count", "",
