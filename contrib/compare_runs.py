@@ -6,7 +6,8 @@ A and B are label directories of contrib/validate_columns.py
 gives steps, step cuts, nonlinear iterations, l_inf, h_inf and the volume
 change of A and B, the time of B's first step longer than --dt-max (if
 any), whether the time series agree (time, dt, iterations) up to that step,
-and the wall times.
+the largest difference of the final surface heights (profile.csv, at the x
+both profiles have) and where it is, and the wall times.
 --slow-share S: also the share of A's nonlinear iterations in steps in
 which no particle is faster than S [m/s].
 
@@ -32,6 +33,13 @@ def agree_before(a, b, end):
     return all(a[i][k] == b[i][k] for i in range(min(end, len(a), len(b))) for k in keys)
 
 
+def largest_profile_difference(run_a, run_b):
+    """(|y_B - y_A|, x) at the largest difference of the two final profiles."""
+    pa, pb = ({float(r["x_m"]): float(r["y_m"]) for r in read_csv(os.path.join(run, "profile.csv"))}
+              for run in (run_a, run_b))
+    return max(((abs(pb[x] - pa[x]), x) for x in pa.keys() & pb.keys()), default=(0., 0.))
+
+
 def slow_iterations(rows, speed):
     return sum(float(r["nonlinear_iterations"]) for r in rows
                if float(r["max_velocity_m_s"]) < speed)
@@ -50,8 +58,9 @@ def main():
     lines = ["| scene | steps A / B | step cuts A / B | iterations A / B | change | "
              "l_inf A / B [mm] | "
              "h_inf A / B [mm] | volume change A / B | B's first longer step at t [s] | "
-             "identical before | wall time A / B [s] |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "identical before | largest profile difference [mm] at x [mm] | "
+             "wall time A / B [s] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     total_a = total_b = slow_a = 0.
     for scene in args.scenes:
         name = os.path.splitext(os.path.basename(scene))[0]
@@ -60,6 +69,7 @@ def main():
         ta = read_csv(os.path.join(run_a, "time_series.csv"))
         tb = read_csv(os.path.join(run_b, "time_series.csv"))
         first = first_longer_step(tb, args.dt_max)
+        profile_change, profile_x = largest_profile_difference(run_a, run_b)
         ia, ib = sa["nonlinear_iterations"], sb["nonlinear_iterations"]
         total_a, total_b = total_a + ia, total_b + ib
         if args.slow_share is not None:
@@ -73,6 +83,7 @@ def main():
             f"{100 * sa['area_change_rel']:+.2f}% / {100 * sb['area_change_rel']:+.2f}% | "
             f"{tb[first]['time_s'] if first is not None else '-'} | "
             f"{'yes' if agree_before(ta, tb, first if first is not None else len(tb)) else 'NO'} | "
+            f"{1e3 * profile_change:.3f} at {1e3 * profile_x:.1f} | "
             f"{sa['wall_time_s']:.0f} / {sb['wall_time_s']:.0f} |")
     lines += ["", f"Nonlinear iterations in all: {total_a:.0f} (A) and {total_b:.0f} (B), "
               f"{100 * (total_b / total_a - 1):+.1f}%."]

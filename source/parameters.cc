@@ -453,7 +453,18 @@ namespace PFEM
                         "1e-3",
                         Patterns::Double(0.),
                         "With a maximum time step at rest: the flow is at rest "
-                        "while no particle is faster than this [m/s].");
+                        "while no particle is faster than this [m/s] (but for "
+                        "the few that `Moving fraction at rest` allows).");
+      prm.declare_entry("Moving fraction at rest",
+                        "0",
+                        Patterns::Double(0., 1.),
+                        "With a maximum time step at rest: the flow still "
+                        "counts as at rest while at most this fraction of the "
+                        "material particles, rounded up to a whole particle, "
+                        "is faster than the rest speed. A particle at the "
+                        "free surface by a wall can creep above the rest speed "
+                        "long after the deposit has stopped. 0: every "
+                        "particle must be slower; below 1.");
       prm.declare_entry("Minimum time step",
                         "1e-7",
                         Patterns::Double(0.),
@@ -885,6 +896,7 @@ namespace PFEM
       time.max_time_step  = prm.get_double("Maximum time step");
       time.rest_time_step = prm.get_double("Maximum time step at rest");
       time.rest_speed     = prm.get_double("Rest speed");
+      time.rest_moving_fraction = prm.get_double("Moving fraction at rest");
       time.min_time_step  = prm.get_double("Minimum time step");
       time.max_steps      = prm.get_integer("Maximum steps");
       time.growth_factor  = prm.get_double("Step growth factor");
@@ -1041,6 +1053,10 @@ namespace PFEM
               "must be 0 (off) or at least Time stepping/Maximum time step = " +
                 number_text(time.max_time_step) + " [s]");
       require(time.rest_speed > 0, "Time stepping/Rest speed", time.rest_speed, "must be > 0 [m/s]");
+      require(time.rest_moving_fraction >= 0. && time.rest_moving_fraction < 1.,
+              "Time stepping/Moving fraction at rest",
+              time.rest_moving_fraction,
+              "must be in [0, 1)");
       const double longest_step = std::max(time.max_time_step, time.rest_time_step);
       require(remeshing.volume_correction_time == 0. ||
                 remeshing.volume_correction_time >= longest_step,

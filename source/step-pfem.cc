@@ -207,7 +207,7 @@ namespace PFEM
     double
     stable_time_step() const;
     bool
-    flow_is_at_rest(double v_max) const;
+    flow_is_at_rest() const;
     void
     accumulate_strain(const double dt);
     void
@@ -631,8 +631,8 @@ namespace PFEM
   PFEMProblem::stable_time_step() const
   {
     const double v_max  = max_particle_speed();
-    const double dt_max = flow_is_at_rest(v_max) ? parameters.time.rest_time_step :
-                                                   parameters.time.max_time_step;
+    const double dt_max = flow_is_at_rest() ? parameters.time.rest_time_step :
+                                              parameters.time.max_time_step;
     return (v_max > 0.) ?
              std::min(dt_max, parameters.time.courant_number * h / v_max) :
              dt_max;
@@ -640,12 +640,21 @@ namespace PFEM
 
 
   // At rest: the material has flowed (a column at rest from the start keeps
-  // dt_max) and no particle is faster than the rest speed now.
+  // dt_max) and no particle is faster than the rest speed now, but for the
+  // few that the moving fraction allows: on some deposits one particle at
+  // the free surface by the wall creeps on above the rest speed.
   bool
-  PFEMProblem::flow_is_at_rest(const double v_max) const
+  PFEMProblem::flow_is_at_rest() const
   {
-    return parameters.time.rest_time_step > 0. && has_flowed &&
-           v_max < parameters.time.rest_speed;
+    if (parameters.time.rest_time_step == 0. || !has_flowed)
+      return false;
+    const auto allowed = static_cast<unsigned int>(
+      std::ceil(parameters.time.rest_moving_fraction * particles.n_material()));
+    unsigned int faster = 0;
+    for (unsigned int i = 0; i < particles.size(); ++i)
+      if (particles.velocity[i].norm() >= parameters.time.rest_speed && ++faster > allowed)
+        return false;
+    return true;
   }
 
 

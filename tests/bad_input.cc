@@ -90,6 +90,8 @@ main(int argc, char **argv)
   check_rejected("zero_rest_speed",
                  "subsection Time stepping\n  set Maximum time step at rest = 1e-3\n"
                  "  set Rest speed = 0\nend\n");
+  check_rejected("whole_moving_fraction_at_rest",
+                 "subsection Time stepping\n  set Moving fraction at rest = 1\nend\n");
   check_rejected("volume_correction_by_strain_rate_with_taylor_hood",
                  "subsection Remeshing\n  set Volume correction time = 0.01\nend\n"
                  "subsection Flow solver\n  set Discretisation = Taylor-Hood\nend\n");

@@ -150,6 +150,9 @@ namespace PFEM
       double        max_time_step;
       double        rest_time_step; ///< dt_max once the flow is at rest; 0: off
       double        rest_speed;     ///< [m/s] the flow is at rest below this
+      /// At rest while at most ceil(this * material particles) particles are
+      /// faster than rest_speed (0: none)
+      double        rest_moving_fraction;
       double        min_time_step;
       unsigned int  max_steps; ///< 0: no limit
       double        courant_number;
