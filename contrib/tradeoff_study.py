@@ -6,7 +6,7 @@ discretisation, nonlinear tolerance, alpha, nonlinear solver, regularisation,
 remesh displacement, free-surface alpha, nonlinear velocity scale, volume
 correction, Newton fraction, maximum time step at rest, a fixed number of
 nonlinear iterations per step (iteration_limit: 0 solves to the tolerance),
-the precision of the direct solver's factor (factor) and the backward error
+the stopping test on the estimated error (error_estimate), the precision of the direct solver's factor (factor) and the backward error
 its solutions are refined to (backward_error);
 --grid full takes the product of the varied knobs' values instead). Each
 run writes one row of <out>/tradeoff.csv: wall time, steps, step cuts,
@@ -89,6 +89,7 @@ def knobs(spacings, quick):
         ("newton", "Flow solver/Newton fraction", ["0", "0.5"], "0"),
         ("dt_rest", "Time stepping/Maximum time step at rest", ["0", "1e-3"], "0"),
         ("iteration_limit", iteration_limit, ["0", "3", "2"], "0"),
+        ("error_estimate", "Flow solver/Nonlinear error estimate", ["false", "true"], "false"),
         ("factor", "Flow solver/Direct solver package",
          ["Supernodal_LDLT", "Supernodal_LDLT_single"], "Supernodal_LDLT"),
         # Matters for the float factor only (--grid full --vary factor,backward_error).
@@ -149,7 +150,7 @@ def grid(all_knobs, full, vary=None, reference_from_varied=False, grid_values=No
 UNLABELLED_DEFAULTS = {"remesh": "0", "fs_alpha": "0", "v_scale": "0",
                        "volume_correction": "0", "newton": "0", "dt_rest": "0",
                        "iteration_limit": "0", "factor": "Supernodal_LDLT",
-                       "backward_error": "1e-12"}
+                       "backward_error": "1e-12", "error_estimate": "false"}
 
 
 def label(point):

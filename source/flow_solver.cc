@@ -2213,6 +2213,23 @@ namespace PFEM
 
 
 
+  // An iteration that contracts by q per step is q/(1 - q) times its last
+  // change from its limit; q is taken from the last two changes.
+  template <int dim>
+  bool
+  FlowSolver<dim>::picard_converged(const double previous_change, const double change) const
+  {
+    const double tolerance = parameters.nonlinear_tolerance;
+    if (change <= tolerance)
+      return true;
+    if (!parameters.nonlinear_error_estimate || !(change < previous_change))
+      return false;
+    const double q = change / previous_change;
+    return q / (1. - q) * change <= tolerance;
+  }
+
+
+
   template <int dim>
   FlowSolveReport
   FlowSolver<dim>::solve()
@@ -2222,6 +2239,7 @@ namespace PFEM
       rheology.is_linear() ? 1 :
                              std::max(1u, parameters.max_nonlinear_iterations);
     Vector<double> old_values;
+    double         previous_change = 0.;
     std::optional<AndersonAcceleration> anderson;
     if (parameters.anderson_acceleration)
       anderson.emplace(parameters.anderson_depth, is_velocity_dof);
@@ -2238,11 +2256,12 @@ namespace PFEM
         report.relative_change =
           relative_velocity_change(old_values, current_values);
         if (rheology.is_linear() ||
-            report.relative_change <= parameters.nonlinear_tolerance)
+            picard_converged(previous_change, report.relative_change))
           {
             report.converged = true;
             return report;
           }
+        previous_change = report.relative_change;
         // No extrapolation after the last iteration: no solve would use it.
         if (anderson && k < max_iterations)
           current_values = anderson->next_iterate(old_values, current_values);

@@ -574,6 +574,20 @@ namespace PFEM
                         "scale well below the flow's velocities stops the "
                         "iterations early only where everything is nearly at "
                         "rest, where the relative change is noise.");
+      prm.declare_entry("Nonlinear error estimate",
+                        "false",
+                        Patterns::Bool(),
+                        "Also stop the Picard iteration when the error estimated "
+                        "from its contraction is at most Nonlinear tolerance: "
+                        "with q = c_k / c_(k-1) < 1 the ratio of the last two "
+                        "relative changes, an iteration that goes on contracting "
+                        "by q is q/(1-q) c_k from its limit. Where it contracts "
+                        "fast (q < 1/2) this saves the solve that only confirms "
+                        "convergence, and the accepted iterate is within about "
+                        "the tolerance of the limit instead of a fraction of it; "
+                        "where it contracts slowly the plain test stops first, as "
+                        "without it. Trades accuracy for speed: see "
+                        "doc/results.md.");
       prm.declare_entry("Maximum nonlinear iterations",
                         "50",
                         Patterns::Integer(1),
@@ -927,6 +941,7 @@ namespace PFEM
       solver.nonlinear_tolerance      = prm.get_double("Nonlinear tolerance");
       solver.nonlinear_velocity_scale = prm.get_double("Nonlinear velocity scale");
       solver.max_nonlinear_iterations = prm.get_integer("Maximum nonlinear iterations");
+      solver.nonlinear_error_estimate = prm.get_bool("Nonlinear error estimate");
       solver.accept_at_iteration_limit = prm.get("At iteration limit") == "accept";
       solver.anderson_acceleration    = prm.get("Nonlinear solver") == "Anderson";
       solver.anderson_depth           = prm.get_integer("Anderson depth");

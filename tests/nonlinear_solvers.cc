@@ -14,8 +14,8 @@
 // preconditioner) must reach the same solution, and so must the assembly of
 // every term in every iteration instead of the viscous block alone. A
 // velocity scale far below the flow's (RMS 0.05) leaves the iteration
-// unchanged; one far above it stops it earlier. The Newton term: see the
-// end of main().
+// unchanged; one far above it stops it earlier. The Newton term and the
+// stopping test on the estimated error: see the end of main().
 
 #include <deal.II/base/function.h>
 
@@ -82,7 +82,9 @@ namespace
                 const double              velocity_scale          = 0.,
                 const double              newton_fraction         = 0.,
                 const double              min_strain_rate         = 1e-3,
-                const LinearSolverKind    linear_solver           = LinearSolverKind::direct)
+                const LinearSolverKind    linear_solver           = LinearSolverKind::direct,
+                const double              tolerance               = 1e-8,
+                const bool                error_estimate          = false)
   {
     Triangulation<dim> triangulation;
     GridGenerator::subdivided_hyper_rectangle_with_simplices(
@@ -90,7 +92,8 @@ namespace
 
     // Defaults: P1-P1 PSPG (symmetric), Anderson depth 5.
     Parameters::FlowSolver parameters   = PFEMTests::default_flow_solver_parameters();
-    parameters.nonlinear_tolerance      = 1e-8;
+    parameters.nonlinear_tolerance      = tolerance;
+    parameters.nonlinear_error_estimate = error_estimate;
     parameters.max_nonlinear_iterations = 2000;
     parameters.anderson_acceleration    = anderson;
     parameters.direct_solver_package    = package;
@@ -264,4 +267,38 @@ main(int argc, char **argv)
                                 anderson.report.nonlinear_iterations + 2 &&
                               relative_change(amg) < 1e-6)
           << std::endl;
+
+  // The stopping test on the error estimated from the contraction (Flow
+  // solver/Nonlinear error estimate), at a tolerance of 1e-5. On the smooth
+  // law (eps_min = 0.1) Picard contracts fast: the estimate stops it one
+  // iteration earlier, and the iterate it accepts is within 5 tolerances of
+  // the limit (the 1e-8 solution above; the distance includes the
+  // pressure). On the scenes' eps_min = 1e-3 Picard contracts slowly
+  // (q > 1/2): the plain test stops first, at the same iterate.
+  const auto at_tolerance = [](const double min_strain_rate, const bool error_estimate) {
+    return solve_channel(false, supernodal, false, true, 0., 0., min_strain_rate,
+                         LinearSolverKind::direct, 1e-5, error_estimate);
+  };
+  for (const double min_strain_rate : {0.1, 1e-3})
+    {
+      const Result  plain     = at_tolerance(min_strain_rate, false);
+      const Result  estimated = at_tolerance(min_strain_rate, true);
+      const Result &limit     = min_strain_rate == 0.1 ? smooth_picard : picard;
+      deallog << "eps_min = " << min_strain_rate << ", Picard to 1e-5: "
+              << plain.report.nonlinear_iterations << " iterations, with the error estimate "
+              << estimated.report.nonlinear_iterations << "; distance to the limit "
+              << distance(plain, limit) << " and " << distance(estimated, limit) << std::endl;
+      const bool smooth = min_strain_rate == 0.1;
+      deallog << "eps_min = " << min_strain_rate << ", with the error estimate: converged, "
+              << (smooth ? "in fewer iterations, within 5e-5 of the limit: " :
+                           "in the same iterations: ")
+              << PFEMTests::check(
+                   estimated.report.converged &&
+                   (smooth ? estimated.report.nonlinear_iterations <
+                                 plain.report.nonlinear_iterations &&
+                               distance(estimated, limit) < 5e-5 :
+                             estimated.report.nonlinear_iterations ==
+                               plain.report.nonlinear_iterations))
+              << std::endl;
+    }
 }

@@ -497,6 +497,14 @@ namespace PFEM
     relative_velocity_change(const Vector<double> &old_values,
                              const Vector<double> &new_values) const;
 
+    /// Whether the Picard iteration has converged after a relative change
+    /// `change` that followed `previous_change` (0 before the second
+    /// iteration): the change is within the tolerance, or, with Flow
+    /// solver/Nonlinear error estimate, the error estimated from the
+    /// contraction of the two is.
+    bool
+    picard_converged(double previous_change, double change) const;
+
     /// RMS value of the velocity DoFs (what Flow
     /// solver/Nonlinear velocity scale is compared with).
     double

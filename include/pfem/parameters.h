@@ -189,6 +189,7 @@ namespace PFEM
       double           nonlinear_tolerance;
       double           nonlinear_velocity_scale; ///< [m/s] floor of the norm in the test
       unsigned int     max_nonlinear_iterations;
+      bool             nonlinear_error_estimate; ///< also stop on q/(1-q) c_k <= tolerance
       bool             accept_at_iteration_limit; ///< else the step fails there
       bool             anderson_acceleration; ///< else plain Picard
       unsigned int     anderson_depth;        ///< iterates kept by Anderson
