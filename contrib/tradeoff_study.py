@@ -6,8 +6,9 @@ discretisation, nonlinear tolerance, alpha, nonlinear solver, regularisation,
 remesh displacement, free-surface alpha, nonlinear velocity scale, volume
 correction, Newton fraction, maximum time step at rest, a fixed number of
 nonlinear iterations per step (iteration_limit: 0 solves to the tolerance),
-the stopping test on the estimated error (error_estimate), the precision of the direct solver's factor (factor) and the backward error
-its solutions are refined to (backward_error);
+the stopping test on the estimated error (error_estimate), the precision
+of the direct solver's factor (factor) and the backward error its
+solutions are refined to (backward_error);
 --grid full takes the product of the varied knobs' values instead). Each
 run writes one row of <out>/tradeoff.csv: wall time, steps, step cuts,
 nonlinear iterations, l_inf, h_inf, the profile difference to the reference run (the

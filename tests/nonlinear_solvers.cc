@@ -281,14 +281,14 @@ main(int argc, char **argv)
   };
   for (const double min_strain_rate : {0.1, 1e-3})
     {
+      const bool    smooth    = min_strain_rate == 0.1;
       const Result  plain     = at_tolerance(min_strain_rate, false);
       const Result  estimated = at_tolerance(min_strain_rate, true);
-      const Result &limit     = min_strain_rate == 0.1 ? smooth_picard : picard;
+      const Result &limit     = smooth ? smooth_picard : picard;
       deallog << "eps_min = " << min_strain_rate << ", Picard to 1e-5: "
               << plain.report.nonlinear_iterations << " iterations, with the error estimate "
               << estimated.report.nonlinear_iterations << "; distance to the limit "
               << distance(plain, limit) << " and " << distance(estimated, limit) << std::endl;
-      const bool smooth = min_strain_rate == 0.1;
       deallog << "eps_min = " << min_strain_rate << ", with the error estimate: converged, "
               << (smooth ? "in fewer iterations, within 5e-5 of the limit: " :
                            "in the same iterations: ")
