@@ -304,7 +304,18 @@ namespace PFEM
     scratch.pressure_phi.resize(n_pressure);
     scratch.pressure_grad.resize(n_pressure);
 
-    const unsigned int n_q = quadrature.size();
+    // The P1 base functions at the quadrature points and their reference
+    // gradients, for the P1-P1 cells' affine geometry.
+    const FiniteElement<dim> &p1 = fe.base_element(1);
+    const unsigned int        n_q = quadrature.size();
+    linear_shape_values.reinit(n_q, n_pressure);
+    for (unsigned int q = 0; q < n_q; ++q)
+      for (unsigned int a = 0; a < n_pressure; ++a)
+        linear_shape_values(q, a) = p1.shape_value(a, quadrature.point(q));
+    for (unsigned int a = 0; a < n_pressure; ++a)
+      linear_reference_gradients.push_back(p1.shape_grad(a, Point<dim>()));
+
+    scratch.quadrature_points.resize(n_q);
     scratch.viscosity.resize(n_q);
     scratch.explicit_force.resize(n_q);
     scratch.pspg_force.resize(n_q);
@@ -332,7 +343,11 @@ namespace PFEM
       transient ? 1. / (problem.bulk_modulus * problem.time_step) : 0.;
 
     // A new FEValues: an old one could take a moved cell for the unmoved
-    // one it saw last and keep its stale mapping data.
+    // one it saw last and keep its stale mapping data. P1-P1 cells compute
+    // their affine geometry themselves (compute_linear_cell_geometry()).
+    fe_values.reset();
+    if (velocity_degree(parameters.discretisation) == 1)
+      return;
     UpdateFlags flags = update_values | update_gradients | update_JxW_values;
     if (problem.body_force != nullptr)
       flags |= update_quadrature_points;
@@ -765,15 +780,16 @@ namespace PFEM
 
 
   template <int dim>
+  template <typename ShapeValue>
   void
-  FlowSolver<dim>::evaluate_explicit_terms()
+  FlowSolver<dim>::evaluate_explicit_terms(const std::vector<Point<dim>> &points,
+                                           const ShapeValue              &shape_value)
   {
-    const FEValues<dim> &values = *fe_values;
-    const unsigned int   n_q    = values.n_quadrature_points;
+    const unsigned int n_q = quadrature.size();
+    const unsigned int n   = scratch.dof_indices.size();
 
     if (problem.body_force != nullptr)
-      problem.body_force->vector_value_list(values.get_quadrature_points(),
-                                            scratch.body_force_values);
+      problem.body_force->vector_value_list(points, scratch.body_force_values);
     for (unsigned int q = 0; q < n_q; ++q)
       {
         Tensor<1, dim> &force = scratch.explicit_force[q];
@@ -783,10 +799,9 @@ namespace PFEM
         scratch.previous_pressure[q] = 0.;
         if (inertia_coefficient == 0. && compressibility_coefficient == 0.)
           continue;
-        for (unsigned int i = 0; i < values.dofs_per_cell; ++i)
+        for (unsigned int i = 0; i < n; ++i)
           {
-            const double value =
-              scratch.local_previous_solution[i] * values.shape_value(i, q);
+            const double value = scratch.local_previous_solution[i] * shape_value(i, q);
             if (scratch.dof_component[i] < dim)
               force[scratch.dof_component[i]] += inertia_coefficient * value;
             else
@@ -836,10 +851,11 @@ namespace PFEM
     const auto         &Gp     = scratch.pressure_grad;
     const double        mu     = viscosity_weight;
 
-    for_each_viscous_entry<dim>(
-      n_v, Gv, u, mu, [&matrix](const unsigned int i, const unsigned int j, const double entry) {
-        matrix(i, j) += entry;
-      });
+    if (mu != 0.)
+      for_each_viscous_entry<dim>(
+        n_v, Gv, u, mu, [&matrix](const unsigned int i, const unsigned int j, const double entry) {
+          matrix(i, j) += entry;
+        });
 
     // PSPG: -tau grad p . grad q
     if (stabilisation_weight != 0.)
@@ -934,7 +950,10 @@ namespace PFEM
     const double tau = step_stabilisation_parameter(cell->active_cell_index(),
                                                     longest_edge(cell),
                                                     viscosity_integral / measure);
-    evaluate_explicit_terms();
+    evaluate_explicit_terms(values.get_quadrature_points(),
+                            [&values](const unsigned int i, const unsigned int q) {
+                              return values.shape_value(i, q);
+                            });
 
     scratch.matrix = 0.;
     scratch.rhs    = 0.;
@@ -949,16 +968,62 @@ namespace PFEM
 
 
 
+  // @sect4{P1-P1 cells without FEValues}
+  //
+  // A P1 simplex is its own affine image of the reference cell, x = x_0 +
+  // J xi with J = sum_a x_a (grad_xi phi_a)^T, so the shape gradients are
+  // J^-T grad_xi phi_a on the whole cell, JxW = |det J| w_q, and the shape
+  // values at the quadrature points are the reference ones. That is what
+  // FEValues computes for this mapping, without its per-cell set-up.
+  template <int dim>
+  void
+  FlowSolver<dim>::compute_linear_cell_geometry(
+    const typename DoFHandler<dim>::active_cell_iterator &cell,
+    LinearCell                                           &data,
+    double                                               *JxW)
+  {
+    constexpr unsigned int        n = LinearCell::n;
+    std::array<Point<dim>, n>     vertex;
+    Tensor<2, dim>                jacobian;
+    for (unsigned int a = 0; a < n; ++a)
+      {
+        vertex[a] = cell->vertex(a);
+        jacobian += outer_product(vertex[a], linear_reference_gradients[a]);
+      }
+    const double         det     = determinant(jacobian);
+    const Tensor<2, dim> inverse = invert(jacobian);
+    for (unsigned int a = 0; a < n; ++a)
+      data.gradient[a] = linear_reference_gradients[a] * inverse;
+    for (unsigned int q = 0; q < quadrature.size(); ++q)
+      {
+        JxW[q] = std::abs(det) * quadrature.weight(q);
+        if (problem.body_force != nullptr)
+          {
+            scratch.quadrature_points[q] = Point<dim>();
+            for (unsigned int a = 0; a < n; ++a)
+              scratch.quadrature_points[q] += linear_shape_values(q, a) * vertex[a];
+          }
+      }
+    double longest_squared = 0.;
+    for (unsigned int a = 0; a < n; ++a)
+      for (unsigned int b = a + 1; b < n; ++b)
+        longest_squared = std::max(longest_squared, vertex[a].distance_square(vertex[b]));
+    data.longest_edge = std::sqrt(longest_squared);
+  }
+
+
+
   template <int dim>
   void
   FlowSolver<dim>::compute_linear_cells()
   {
     constexpr unsigned int n   = LinearCell::n;
-    FEValues<dim>         &values = *fe_values;
-    const unsigned int     n_q    = quadrature.size();
+    const unsigned int     n_q = quadrature.size();
     linear_cells.resize(dof_handler.get_triangulation().n_active_cells());
     linear_cell_JxW.resize(linear_cells.size() * n_q);
-    linear_shape_values.reinit(n_q, n);
+    const auto shape_value = [this](const unsigned int i, const unsigned int q) {
+      return linear_shape_values(q, dof_base_function[i]);
+    };
 
     const bool need_previous =
       inertia_coefficient != 0. || compressibility_coefficient != 0.;
@@ -966,7 +1031,8 @@ namespace PFEM
       {
         const unsigned int index = cell->active_cell_index();
         LinearCell        &data  = linear_cells[index];
-        values.reinit(cell);
+        double            *JxW   = &linear_cell_JxW[index * n_q];
+        compute_linear_cell_geometry(cell, data, JxW);
         cell->get_dof_indices(scratch.dof_indices);
         std::copy(scratch.dof_indices.begin(), scratch.dof_indices.end(), data.dofs.begin());
         data.has_constrained_dof =
@@ -976,13 +1042,11 @@ namespace PFEM
         if (need_previous)
           for (unsigned int i = 0; i < data.dofs.size(); ++i)
             scratch.local_previous_solution[i] = previous_values[data.dofs[i]];
-        evaluate_explicit_terms();
+        evaluate_explicit_terms(scratch.quadrature_points, shape_value);
 
-        data.longest_edge        = longest_edge(cell);
         data.pspg_force_integral = Tensor<1, dim>();
         for (unsigned int a = 0; a < n; ++a)
           {
-            data.gradient[a]                 = values.shape_grad(scratch.pressure_dof[a], 0);
             data.mean[a]                     = 0.;
             data.previous_pressure_moment[a] = 0.;
             data.force_moment[a]             = Tensor<1, dim>();
@@ -991,19 +1055,17 @@ namespace PFEM
           }
         for (unsigned int q = 0; q < n_q; ++q)
           {
-            const double          dx    = values.JxW(q);
+            const double          dx    = JxW[q];
             const Tensor<1, dim> &force = scratch.explicit_force[q];
-            linear_cell_JxW[index * n_q + q] = dx;
             data.pspg_force_integral += dx * scratch.pspg_force[q];
             for (unsigned int a = 0; a < n; ++a)
               {
-                const double phi_a = values.shape_value(scratch.pressure_dof[a], q);
-                linear_shape_values(q, a) = phi_a;
+                const double phi_a = linear_shape_values(q, a);
                 data.mean[a] += dx * phi_a;
                 data.force_moment[a] += (dx * phi_a) * force;
                 data.previous_pressure_moment[a] += dx * phi_a * scratch.previous_pressure[q];
                 for (unsigned int b = 0; b < n; ++b)
-                  data.mass[a][b] += dx * phi_a * values.shape_value(scratch.pressure_dof[b], q);
+                  data.mass[a][b] += dx * phi_a * linear_shape_values(q, b);
               }
           }
       }
@@ -1726,14 +1788,15 @@ namespace PFEM
     };
 
     /// Epetra's own arrays when its storage is contiguous and sorted, as
-    /// after FillComplete(); else a sorted copy kept here.
+    /// after FillComplete(); else a sorted copy kept here. known_sorted
+    /// skips the check of the order (FlowSolver keeps it per mesh).
     Rows
-    rows_of(const Epetra_CrsMatrix &matrix)
+    rows_of(const Epetra_CrsMatrix &matrix, const bool known_sorted)
     {
       Rows rows{matrix.NumMyRows(), nullptr, nullptr, nullptr};
       if (!(matrix.StorageOptimized() &&
             matrix.ExtractCrsDataPointers(rows.row_start, rows.column, rows.value) == 0 &&
-            rows_are_sorted(rows.n, rows.row_start, rows.column)))
+            (known_sorted || rows_are_sorted(rows.n, rows.row_start, rows.column))))
         {
           copy_sorted_rows(matrix, *this);
           rows.row_start = row_start.data();
@@ -1967,7 +2030,8 @@ namespace PFEM
     if (!eigen)
       eigen = std::make_unique<EigenSolvers>();
     EigenSolvers                     &e    = *eigen;
-    const typename EigenSolvers::Rows rows = e.rows_of(system_matrix.trilinos_matrix());
+    const typename EigenSolvers::Rows rows =
+      e.rows_of(system_matrix.trilinos_matrix(), system_arrays().sorted);
     const int                         n    = rows.n;
 
     const Eigen::Map<const Eigen::VectorXd> b(system_rhs.trilinos_vector()[0], n);

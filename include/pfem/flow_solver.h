@@ -293,9 +293,12 @@ namespace PFEM
                                  const double       h,
                                  const double       mean_viscosity);
 
-    /// f + rho/dt v_n and p_n at the quadrature points.
+    /// f + rho/dt v_n and p_n at the quadrature points `points`, with
+    /// shape_value(i, q) the value of cell DoF i at point q.
+    template <typename ShapeValue>
     void
-    evaluate_explicit_terms();
+    evaluate_explicit_terms(const std::vector<Point<dim>> &points,
+                            const ShapeValue              &shape_value);
 
     /// Base shape function values and gradients at quadrature point q.
     void
@@ -330,10 +333,18 @@ namespace PFEM
     void
     distribute_volume_correction();
 
-    /// Fill linear_cells and linear_cell_JxW with FEValues: once per solve,
-    /// as they depend on the mesh, v_n, p_n and the step only.
+    /// Fill linear_cells and linear_cell_JxW: once per solve, as they
+    /// depend on the mesh, v_n, p_n and the step only.
     void
     compute_linear_cells();
+
+    /// The affine geometry of P1 cell `cell`: data.gradient,
+    /// data.longest_edge, JxW[q] and, with a body force,
+    /// scratch.quadrature_points.
+    void
+    compute_linear_cell_geometry(const typename DoFHandler<dim>::active_cell_iterator &cell,
+                                 LinearCell                                           &data,
+                                 double                                               *JxW);
 
     /// The P1-P1 cell matrix and right-hand side from linear_cells and the
     /// iterate: no FEValues, no DoF lookup. Without the viscous block if
@@ -569,12 +580,15 @@ namespace PFEM
     /// P1-P1 only: per cell, and JxW at [cell * n_q + q].
     std::vector<LinearCell> linear_cells;
     std::vector<double>     linear_cell_JxW;
-    /// Base function of each cell DoF, and the base functions' values at
-    /// the quadrature points, [q][a] (the same on every affine cell).
-    std::vector<unsigned int> dof_base_function;
-    FullMatrix<double>        linear_shape_values;
+    /// Base function of each cell DoF; the P1 base functions' values at the
+    /// quadrature points, [q][a] (the same on every affine cell), and
+    /// their constant gradients on the reference cell.
+    std::vector<unsigned int>   dof_base_function;
+    FullMatrix<double>          linear_shape_values;
+    std::vector<Tensor<1, dim>> linear_reference_gradients;
 
-    /// Created once per setup; the update flags depend on the problem.
+    /// Created once per problem, for the general (Taylor-Hood) path only;
+    /// the update flags depend on the problem.
     std::unique_ptr<FEValues<dim>> fe_values;
 
     /// Scratch of the cell loops, sized once per setup.
@@ -599,6 +613,7 @@ namespace PFEM
       std::vector<Tensor<1, dim>> pspg_force; ///< forcing of the PSPG residual
       std::vector<double>         previous_pressure;
       std::vector<Vector<double>> body_force_values;
+      std::vector<Point<dim>>     quadrature_points; ///< P1-P1 path only
       Vector<double>              local_solution;
       Vector<double>              local_previous_solution;
       FullMatrix<double>          matrix;
