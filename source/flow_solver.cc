@@ -114,6 +114,18 @@ namespace PFEM
 
 
 
+    /// Thrown by the solve when the assembled system is not finite.
+    class NonFiniteSystem : public NumericalFailure
+    {
+    public:
+      NonFiniteSystem()
+        : NumericalFailure("the assembled system contains NaN or infinite values "
+                           "(viscosity or data")
+      {}
+    };
+
+
+
     /**
      * Threads of the supernodal factorisation: DEAL_II_NUM_THREADS where
      * that is a positive number, else all cores. The factor is the same to
@@ -1499,19 +1511,6 @@ namespace PFEM
 
 
   template <int dim>
-  bool
-  FlowSolver<dim>::system_is_finite()
-  {
-    const SystemArrays arrays = system_arrays();
-    const int          n      = dof_handler.n_dofs();
-    const auto finite = [](const double value) { return std::isfinite(value); };
-    return std::all_of(arrays.value, arrays.value + arrays.row_start[n], finite) &&
-           std::all_of(arrays.rhs, arrays.rhs + n, finite);
-  }
-
-
-
-  template <int dim>
   void
   FlowSolver<dim>::add_cell_to_system(const unsigned int  cell_index,
                                       const bool          has_constrained_dof,
@@ -1655,7 +1654,7 @@ namespace PFEM
 
 
   template <int dim>
-  void
+  bool
   FlowSolver<dim>::equilibrate_system(const bool recompute_scaling)
   {
     // Symmetric scaling D A D y = D b, x = D y. Velocity rows by their
@@ -1696,12 +1695,21 @@ namespace PFEM
           }
       }
 
+    // The scaled system is finite if and only if the assembled one is (the
+    // scaling is positive and finite, and a NaN or infinite entry makes its
+    // row's or column's scaling NaN, 1 or 0): one pass checks both.
+    bool finite = true;
     for (int row = 0; row < n; ++row)
       {
         for (int k = arrays.row_start[row]; k < arrays.row_start[row + 1]; ++k)
-          arrays.value[k] = arrays.value[k] * scaling[row] * scaling[arrays.column[k]];
+          {
+            arrays.value[k] = arrays.value[k] * scaling[row] * scaling[arrays.column[k]];
+            finite &= std::isfinite(arrays.value[k]);
+          }
         arrays.rhs[row] *= scaling[row];
+        finite &= std::isfinite(arrays.rhs[row]);
       }
+    return finite;
   }
 
 
@@ -2107,7 +2115,8 @@ namespace PFEM
                               parameters.linear_solver == LinearSolverKind::direct &&
                               parameters.symmetric_package() &&
                               eigen && eigen->factorised;
-    equilibrate_system(/*recompute_scaling=*/!reuse_factor);
+    if (!equilibrate_system(/*recompute_scaling=*/!reuse_factor))
+      throw NonFiniteSystem();
 
     unsigned int iterations = 0;
     if (parameters.linear_solver == LinearSolverKind::direct && !parameters.amesos_package())
@@ -2250,14 +2259,14 @@ namespace PFEM
         return failure.what() + std::string(" (Picard iteration ") +
                std::to_string(k) + ")";
       }
-    if (!system_is_finite())
-      return "the assembled system contains NaN or infinite values "
-             "(viscosity or data; Picard iteration " +
-             std::to_string(k) + ")";
     try
       {
         const auto scope = timer_scope("3c linear solve");
         report.linear_iterations += solve_linear_system();
+      }
+    catch (const NonFiniteSystem &failure)
+      {
+        return failure.what() + std::string("; Picard iteration ") + std::to_string(k) + ")";
       }
     catch (const SolverControl::NoConvergence &failure)
       {

@@ -530,12 +530,15 @@ namespace PFEM
             if (component >= dim)
               continue;
             // Support point on a vertex, or (P2) in the middle of a line.
-            const bool on_vertex = index < cell->n_vertices();
-            const auto line = cell->line(on_vertex ? 0 : index - cell->n_vertices());
-            const unsigned int p = mesh.particle_of_vertex[
-              on_vertex ? cell->vertex_index(index) : line->vertex_index(0)];
-            const unsigned int q = mesh.particle_of_vertex[
-              on_vertex ? cell->vertex_index(index) : line->vertex_index(1)];
+            unsigned int p, q;
+            if (index < cell->n_vertices())
+              p = q = mesh.particle_of_vertex[cell->vertex_index(index)];
+            else
+              {
+                const auto line = cell->line(index - cell->n_vertices());
+                p = mesh.particle_of_vertex[line->vertex_index(0)];
+                q = mesh.particle_of_vertex[line->vertex_index(1)];
+              }
             if (particles.is_wall(p) && particles.is_wall(q) &&
                 !constraints.is_constrained(dofs[i]))
               {

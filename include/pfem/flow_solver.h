@@ -417,11 +417,6 @@ namespace PFEM
     SystemArrays
     system_arrays();
 
-    /// Whether every entry of the assembled matrix and right-hand side is
-    /// finite.
-    bool
-    system_is_finite();
-
     /// Whether the rows of system_matrix are sorted (found once per mesh).
     std::optional<bool> rows_sorted;
 
@@ -488,7 +483,9 @@ namespace PFEM
 
     /// Symmetric diagonal scaling of the system before the solve; with
     /// recompute_scaling false, the scaling of the last solve is applied.
-    void
+    /// Returns whether every entry of the matrix and right-hand side is
+    /// finite.
+    bool
     equilibrate_system(const bool recompute_scaling);
 
     /// Sums over the velocity DoFs: of (a_i - b_i)^2, of a_i^2, and their
