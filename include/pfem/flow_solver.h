@@ -207,7 +207,8 @@ namespace PFEM
     single_precision_fallbacks() const;
 
   private:
-    /// The time-step coefficients and the FEValues of a new problem.
+    /// The time-step coefficients of a new problem, and the FEValues of the
+    /// general (Taylor-Hood) path.
     void
     set_problem(const FlowProblem<dim> &problem);
 
