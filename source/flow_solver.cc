@@ -119,8 +119,7 @@ namespace PFEM
     {
     public:
       NonFiniteSystem()
-        : NumericalFailure("the assembled system contains NaN or infinite values "
-                           "(viscosity or data")
+        : NumericalFailure("the assembled system is not finite")
       {}
     };
 
@@ -1016,11 +1015,7 @@ namespace PFEM
               scratch.quadrature_points[q] += linear_shape_values(q, a) * vertex[a];
           }
       }
-    double longest_squared = 0.;
-    for (unsigned int a = 0; a < n; ++a)
-      for (unsigned int b = a + 1; b < n; ++b)
-        longest_squared = std::max(longest_squared, vertex[a].distance_square(vertex[b]));
-    data.longest_edge = std::sqrt(longest_squared);
+    data.longest_edge = longest_edge(cell);
   }
 
 
@@ -1695,9 +1690,10 @@ namespace PFEM
           }
       }
 
-    // The scaled system is finite if and only if the assembled one is (the
-    // scaling is positive and finite, and a NaN or infinite entry makes its
-    // row's or column's scaling NaN, 1 or 0): one pass checks both.
+    // A NaN or infinite entry stays so after the scaling (its row's or
+    // column's scaling becomes NaN, 1 or 0, and inf times 0 is NaN), and a
+    // finite system has a positive, finite scaling: this pass also checks
+    // that the assembled system is finite.
     bool finite = true;
     for (int row = 0; row < n; ++row)
       {
@@ -2038,8 +2034,9 @@ namespace PFEM
     if (!eigen)
       eigen = std::make_unique<EigenSolvers>();
     EigenSolvers                     &e    = *eigen;
+    // The assembly has found the order of the rows (system_arrays()).
     const typename EigenSolvers::Rows rows =
-      e.rows_of(system_matrix.trilinos_matrix(), system_arrays().sorted);
+      e.rows_of(system_matrix.trilinos_matrix(), rows_sorted.value_or(false));
     const int                         n    = rows.n;
 
     const Eigen::Map<const Eigen::VectorXd> b(system_rhs.trilinos_vector()[0], n);
@@ -2264,9 +2261,11 @@ namespace PFEM
         const auto scope = timer_scope("3c linear solve");
         report.linear_iterations += solve_linear_system();
       }
-    catch (const NonFiniteSystem &failure)
+    catch (const NonFiniteSystem &)
       {
-        return failure.what() + std::string("; Picard iteration ") + std::to_string(k) + ")";
+        return "the assembled system contains NaN or infinite values "
+               "(viscosity or data; Picard iteration " +
+               std::to_string(k) + ")";
       }
     catch (const SolverControl::NoConvergence &failure)
       {
