@@ -59,6 +59,25 @@ main(int argc, char **argv)
               << " s, tolerance = " << p.solver.nonlinear_tolerance << std::endl;
     }
 
+  // The speed presets keep the scene's spacing, time step and tolerance and
+  // change only how it is solved.
+  for (const std::string preset : {"kept_mesh_float", "two_iterations"})
+    {
+      const Parameters p = read_parameters(
+        {scene, PFEM_SOURCE_DIR "/prm/presets/" + preset + ".prm"}, {});
+      const auto &s = p.solver;
+      deallog << "kcl_test03 + " << preset << ": h = " << p.remeshing.particle_spacing
+              << " m, dt_max = " << p.time.max_time_step << " s, tolerance = "
+              << s.nonlinear_tolerance << ", single-precision factor = "
+              << (s.direct_solver_package == DirectSolverPackage::supernodal_ldlt_single)
+              << ", backward error = " << s.direct_backward_error
+              << ", remesh displacement = " << p.remeshing.remesh_displacement
+              << ", error estimate = " << s.nonlinear_error_estimate
+              << ", iterations = " << s.max_nonlinear_iterations
+              << (s.accept_at_iteration_limit ? " (accepted)" : "")
+              << ", moving fraction at rest = " << p.time.rest_moving_fraction << std::endl;
+    }
+
   // A lifted door stands one spacing beyond the column: the material is the
   // same as when the door is removed at t = 0.
   for (const std::string door_speed : {"0", "1.5"})
