@@ -119,7 +119,7 @@ namespace PFEM
     {
     public:
       NonFiniteSystem()
-        : NumericalFailure("the assembled system is not finite")
+        : NumericalFailure("the assembled system contains NaN or infinite values")
       {}
     };
 
@@ -2261,10 +2261,9 @@ namespace PFEM
         const auto scope = timer_scope("3c linear solve");
         report.linear_iterations += solve_linear_system();
       }
-    catch (const NonFiniteSystem &)
+    catch (const NonFiniteSystem &failure)
       {
-        return "the assembled system contains NaN or infinite values "
-               "(viscosity or data; Picard iteration " +
+        return failure.what() + std::string(" (viscosity or data; Picard iteration ") +
                std::to_string(k) + ")";
       }
     catch (const SolverControl::NoConvergence &failure)
