@@ -1,16 +1,19 @@
 #!/usr/bin/python3
-"""The presets of prm/presets/ (fast, balanced, reference) on low and high columns.
+"""The presets of prm/presets/ on low and high columns.
 
-Runs every scene with each preset file through contrib/validate_columns.py
+Runs every scene with each preset through contrib/validate_columns.py
 (in parallel; runs whose summary.csv exists in --out are not repeated) and
 writes doc/presets.md: per scene and preset l_inf, h_inf, their difference to
 the reference preset, the error against the measurement, the volume change,
 steps, iterations and wall time, and the time as a fraction of the
 reference's.
 Usage: contrib/preset_study.py [SCENE.prm...] [--set Section/Entry=value]...
-                               [--jobs N] [--build DIR] [--out DIR] [--collect-only]
+                               [--presets A,B+C,...] [--jobs N] [--build DIR]
+                               [--out DIR] [--output FILE.md] [--collect-only]
 Default scenes: tests 1 (a_i ~ 0.7) and 3 (a_i ~ 5) of both materials, with the
-strain-rate dependent law.
+strain-rate dependent law. --presets names files of prm/presets/ (default
+fast, balanced, reference and the two solver presets); B+C reads B and then
+C after the scene. The list must contain reference.
 """
 import argparse
 import os
@@ -22,17 +25,26 @@ from benchmark import machine  # noqa: E402
 
 ROOT = validate_columns.ROOT
 percent = validate_columns.percent
-PRESETS = ["fast", "balanced", "reference"]
+PRESETS = ["fast", "balanced", "reference", "kept_mesh_float", "two_iterations"]
+MARKERS = "os^Dvph*"
+MARKER_NAMES = {"o": "circles", "s": "squares", "^": "triangles", "D": "diamonds",
+                "v": "down triangles", "p": "pentagons", "h": "hexagons", "*": "stars"}
 DEFAULT_SCENES = [os.path.join(ROOT, "prm", "column_collapse", "%s_test%02d.prm" % (m, t))
                   for t in (1, 3) for m in ("kcl", "al2o3")]
 DEFAULT_SETTINGS = ["Material/Rheology=strain-rate dependent"]
 
 
-def preset_file(name):
-    return os.path.join(ROOT, "prm", "presets", name + ".prm")
+def preset_files(label):
+    """The files of a preset label: "fast+kept_mesh_float" reads fast.prm,
+    then kept_mesh_float.prm."""
+    files = [os.path.join(ROOT, "prm", "presets", name + ".prm") for name in label.split("+")]
+    for path in files:
+        if not os.path.isfile(path):
+            sys.exit("error: --presets: no preset file %s" % path)
+    return files
 
 
-def plot(rows, scenes, path):
+def plot(rows, scenes, presets, path):
     """Wall time (as a fraction of the reference preset's) against the
     error (the larger of l_inf and h_inf): against the reference preset
     (left) and against the measurement (right), with each scene's Pareto
@@ -43,14 +55,14 @@ def plot(rows, scenes, path):
     from tradeoff_study import pareto
 
     figure, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    markers = {"fast": "o", "balanced": "s", "reference": "^"}
+    markers = {preset: MARKERS[i % len(MARKERS)] for i, preset in enumerate(presets)}
     for index, scene in enumerate(scenes):
         reference = rows[(scene, "reference")]
         if reference["outcome"] != "ok":
             continue
         color = "C%d" % index
         measured = []
-        for preset in PRESETS:
+        for preset in presets:
             r = rows[(scene, preset)]
             if r["outcome"] != "ok":
                 continue
@@ -58,11 +70,11 @@ def plot(rows, scenes, path):
             deviation = max(abs(float(r[k]) / float(reference[k]) - 1.)
                             for k in ("l_inf_mm", "h_inf_mm")) * 100.
             axes[0].plot(time, deviation, markers[preset], color=color,
-                         label=scene if preset == "fast" else None)
+                         label=scene if preset == presets[0] else None)
             if r["l_inf_error_pct"] and r["h_inf_error_pct"]:
                 error = max(abs(float(r["l_inf_error_pct"])), abs(float(r["h_inf_error_pct"])))
                 axes[1].plot(time, error, markers[preset], color=color,
-                             label=scene if preset == "fast" else None)
+                             label=scene if preset == presets[0] else None)
                 measured.append((time, error))
         front = sorted(measured[i] for i in pareto(measured))
         if front:
@@ -78,6 +90,7 @@ def plot(rows, scenes, path):
         axis.grid(True, which="both", alpha=0.3)
         axis.legend(fontsize=7)
     figure.tight_layout()
+    os.makedirs(os.path.dirname(path), exist_ok=True)
     figure.savefig(path, dpi=110)
 
 
@@ -88,21 +101,28 @@ def main():
     parser.add_argument("--jobs", type=int, default=os.cpu_count())
     parser.add_argument("--build", default=os.path.join(ROOT, "build"))
     parser.add_argument("--out", default=os.path.join(ROOT, "runs", "presets"))
+    parser.add_argument("--presets", default=",".join(PRESETS))
+    parser.add_argument("--output", default=os.path.join(ROOT, "doc", "presets.md"))
     parser.add_argument("--collect-only", action="store_true")
     args = parser.parse_args()
     overrides = DEFAULT_SETTINGS if args.overrides is None else args.overrides
+    presets = args.presets.split(",")
+    if "reference" not in presets:
+        sys.exit("error: --presets must contain reference")
 
-    tasks = [(scene, preset, overrides, [preset_file(preset)])
-             for preset in PRESETS for scene in args.scenes]
+    figure = os.path.splitext(os.path.basename(args.output))[0] + "_time_error.png"
+    tasks = [(scene, preset, overrides, preset_files(preset))
+             for preset in presets for scene in args.scenes]
     rows = {(row["scene"], row["label"]): row
             for row in validate_columns.run_many(tasks, args.jobs, args.build, args.out,
                                                  collect_only=args.collect_only)}
 
     lines = ["# Presets", "",
-             "`prm/presets/{fast,balanced,reference}.prm`, read after the scene "
+             "`prm/presets/{%s}.prm` (a+b: a.prm, then b.prm), read after the scene "
              "(`step-pfem SCENE.prm prm/presets/fast.prm`). Settings: %s. Written by "
              "`contrib/preset_study.py %s`. One thread per run, two runs at a time (%s)."
-             % (", ".join(overrides) or "the scenes' own", " ".join(sys.argv[1:]), machine()),
+             % (",".join(sorted(set("+".join(presets).split("+")))),
+                ", ".join(overrides) or "the scenes' own", " ".join(sys.argv[1:]), machine()),
              "",
              "| scene | a_i | preset | l_inf [mm] | vs reference | h_inf [mm] | vs reference "
              "| l_inf vs measured | h_inf vs measured | volume change | steps | iterations "
@@ -110,7 +130,7 @@ def main():
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for scene in (os.path.splitext(os.path.basename(s))[0] for s in args.scenes):
         reference = rows[(scene, "reference")]
-        for preset in PRESETS:
+        for preset in presets:
             r = rows[(scene, preset)]
             if r["outcome"] != "ok":
                 lines.append("| %s | %s | %s | %s | | | | | | | | | | |"
@@ -129,15 +149,18 @@ def main():
                             r["wall_time_s"], versus[2]))
     lines += ["", "Target (issue 5): 'fast' within 5% of the reference preset in l_inf and "
               "h_inf, in a small fraction of its time.", "",
-              "![wall time against error](figures/presets_time_error.png)", "",
+              "![wall time against error](figures/%s)" % figure, "",
               "Left: each preset's largest difference (l_inf or h_inf) to the reference "
-              "preset, against its wall time as a fraction of the reference's (circles "
-              "fast, squares balanced, triangles reference). Right: the largest error "
+              "preset, against its wall time as a fraction of the reference's (%s). "
+              "Right: the largest error "
               "against the measurement; each scene's Pareto front (the presets that no "
-              "other preset beats in both time and error) is circled and dashed."]
+              "other preset beats in both time and error) is circled and dashed."
+              % ", ".join("%s %s" % (MARKER_NAMES[MARKERS[i % len(MARKERS)]], preset)
+                          for i, preset in enumerate(presets))]
     scenes = [os.path.splitext(os.path.basename(s))[0] for s in args.scenes]
-    plot(rows, scenes, os.path.join(ROOT, "doc", "figures", "presets_time_error.png"))
-    validate_columns.write_document(lines, os.path.join(ROOT, "doc", "presets.md"))
+    plot(rows, scenes, presets, os.path.join(os.path.dirname(os.path.abspath(args.output)),
+                                             "figures", figure))
+    validate_columns.write_document(lines, args.output)
     print("\n".join(lines))
     return 0 if validate_columns.all_ran(rows.values()) else 1
 
