@@ -26,9 +26,14 @@ from benchmark import machine  # noqa: E402
 ROOT = validate_columns.ROOT
 percent = validate_columns.percent
 PRESETS = ["fast", "balanced", "reference", "kept_mesh_float", "two_iterations"]
-MARKERS = "os^Dvph*"
-MARKER_NAMES = {"o": "circles", "s": "squares", "^": "triangles", "D": "diamonds",
-                "v": "down triangles", "p": "pentagons", "h": "hexagons", "*": "stars"}
+# The matplotlib marker of each preset in turn, and its name in the caption.
+MARKERS = [("o", "circles"), ("s", "squares"), ("^", "triangles"), ("D", "diamonds"),
+           ("v", "down triangles"), ("p", "pentagons"), ("h", "hexagons"), ("*", "stars")]
+
+
+def preset_marker(index):
+    """(marker, name) of the index-th preset of the list."""
+    return MARKERS[index % len(MARKERS)]
 DEFAULT_SCENES = [os.path.join(ROOT, "prm", "column_collapse", "%s_test%02d.prm" % (m, t))
                   for t in (1, 3) for m in ("kcl", "al2o3")]
 DEFAULT_SETTINGS = ["Material/Rheology=strain-rate dependent"]
@@ -55,7 +60,7 @@ def plot(rows, scenes, presets, path):
     from tradeoff_study import pareto
 
     figure, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    markers = {preset: MARKERS[i % len(MARKERS)] for i, preset in enumerate(presets)}
+    markers = {preset: preset_marker(i)[0] for i, preset in enumerate(presets)}
     for index, scene in enumerate(scenes):
         reference = rows[(scene, "reference")]
         if reference["outcome"] != "ok":
@@ -155,7 +160,7 @@ def main():
               "Right: the largest error "
               "against the measurement; each scene's Pareto front (the presets that no "
               "other preset beats in both time and error) is circled and dashed."
-              % ", ".join("%s %s" % (MARKER_NAMES[MARKERS[i % len(MARKERS)]], preset)
+              % ", ".join("%s %s" % (preset_marker(i)[1], preset)
                           for i, preset in enumerate(presets))]
     scenes = [os.path.splitext(os.path.basename(s))[0] for s in args.scenes]
     plot(rows, scenes, presets, os.path.join(os.path.dirname(os.path.abspath(args.output)),
