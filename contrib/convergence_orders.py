@@ -152,8 +152,10 @@ def sequence_lines(name, points, results, run_dir, floor_point, args):
     fixed = ("dt_max = %g s" % args.h_step if name == "h" else "h = %g mm" % args.dt_spacing)
     ran = all(r["outcome"] == "ok" for r in results)
     finest = run_dir(points[-1])
-    successive = [None] + [1e3 * mesh_study.surface_difference(run_dir(b), run_dir(a))
-                           for a, b in zip(points, points[1:])] if ran else [None] * len(points)
+    successive = [None] * len(points)
+    if ran:
+        successive[1:] = [1e3 * mesh_study.surface_difference(run_dir(b), run_dir(a))
+                          for a, b in zip(points, points[1:])]
     lines = ["## In %s (%s)" % (name, fixed), "",
              "| %s | l_inf [mm] | h_inf [mm] | volume change | surface to the previous run "
              "[mm] | surface to the finest run [mm] | steps | wall time [s] |" % name,
