@@ -5,8 +5,9 @@ spacing h and in dt_max.
 Two refinement sequences around one scene, through contrib/validate_columns.py:
   h:  --spacings (default 6, 3, 1.5 mm) at dt_max = --h-step (default 1e-4 s);
   dt: --steps (default 4e-4, 2e-4, 1e-4 s) at h = --dt-spacing (default 3 mm).
-Each sequence has three or more values, coarse to fine. For three successive
-values f1, f2, f3 with the ratio r between them, the observed order is
+Each sequence has three or more values, coarse to fine, with one ratio r
+between successive values. For three successive values f1, f2, f3 the
+observed order is
 p = log(|f1 - f2| / |f2 - f3|) / log(r) and the Richardson estimate of the
 limit f3 + (f3 - f2) / (r^p - 1). The surface y(x) at the end gives the same
 from the RMS differences of successive runs, and each run's RMS difference
@@ -51,21 +52,29 @@ def observed_order(differences, ratio):
     return p, increment
 
 
-def value_orders(values, ratios):
+def value_orders(values, ratio):
     """(order, Richardson limit) of each triple of successive values."""
     result = []
     for k in range(len(values) - 2):
         p, increment = observed_order((values[k] - values[k + 1],
-                                       values[k + 1] - values[k + 2]), ratios[k + 1])
+                                       values[k + 1] - values[k + 2]), ratio)
         result.append((p, values[k + 2] + increment))
     return result
 
 
-def difference_orders(differences, ratios):
+def difference_orders(differences, ratio):
     """Order of each pair of successive RMS differences of the surfaces."""
-    return [math.log(differences[k] / differences[k + 1]) / math.log(ratios[k + 1])
+    return [math.log(differences[k] / differences[k + 1]) / math.log(ratio)
             if differences[k] > 0 and differences[k + 1] > 0 else float("nan")
             for k in range(len(differences) - 1)]
+
+
+def refinement_ratio(values):
+    """The one ratio between successive values, or None if they have none."""
+    ratio = values[0] / values[1]
+    if all(abs(a / b / ratio - 1) < 1e-9 for a, b in zip(values, values[1:])):
+        return ratio
+    return None
 
 
 def parse_arguments():
@@ -87,8 +96,10 @@ def parse_arguments():
     args = parser.parse_args()
     for name in ("spacings", "steps"):
         values = getattr(args, name)
-        if len(values) < 3 or any(a <= b for a, b in zip(values, values[1:])) or values[-1] <= 0:
-            parser.error("--%s: three or more positive values, coarse to fine" % name)
+        if (len(values) < 3 or any(a <= b for a, b in zip(values, values[1:]))
+                or values[-1] <= 0 or refinement_ratio(values) is None):
+            parser.error("--%s: three or more positive values, coarse to fine, with one "
+                         "ratio between successive values" % name)
     if args.normalised_end_time is not None and args.normalised_end_time <= 0:
         parser.error("--normalised-end-time: a positive t/tau_c")
     return args
@@ -171,14 +182,13 @@ def sequence_lines(name, points, results, run_dir, floor_point, args):
     lines.append("")
     if not ran:
         return lines
-    index = 0 if name == "h" else 1
-    ratios = [None] + [a[index] / b[index] for a, b in zip(points, points[1:])]
+    ratio = refinement_ratio([p[0] if name == "h" else p[1] for p in points])
     for quantity in ("l_inf_mm", "h_inf_mm"):
-        orders = value_orders([float(r[quantity]) for r in results], ratios)
+        orders = value_orders([float(r[quantity]) for r in results], ratio)
         lines.append("- %s: observed orders %s" % (quantity.replace("_mm", ""), ", ".join(
             "%.2f (limit %.1f mm)" % order for order in orders)))
     lines.append("- surface: observed orders %s" % ", ".join(
-        "%.2f" % p for p in difference_orders(successive[1:], ratios)))
+        "%.2f" % p for p in difference_orders(successive[1:], ratio)))
     if floor_point:
         floor = 1e3 * mesh_study.surface_difference(run_dir(floor_point), finest)
         lines.append("- round-off floor: the finest run with dt_max %g relative longer ends "
