@@ -31,12 +31,14 @@ MARKERS = [("o", "circles"), ("s", "squares"), ("^", "triangles"), ("D", "diamon
            ("v", "down triangles"), ("p", "pentagons"), ("h", "hexagons"), ("*", "stars")]
 
 
-def preset_marker(index):
-    """(marker, name) of the index-th preset of the list."""
-    return MARKERS[index % len(MARKERS)]
 DEFAULT_SCENES = [os.path.join(ROOT, "prm", "column_collapse", "%s_test%02d.prm" % (m, t))
                   for t in (1, 3) for m in ("kcl", "al2o3")]
 DEFAULT_SETTINGS = ["Material/Rheology=strain-rate dependent"]
+
+
+def preset_marker(index):
+    """(marker, name) of the index-th preset of the list."""
+    return MARKERS[index % len(MARKERS)]
 
 
 def preset_files(label):
@@ -126,7 +128,7 @@ def main():
              "`prm/presets/{%s}.prm` (a+b: a.prm, then b.prm), read after the scene "
              "(`step-pfem SCENE.prm prm/presets/fast.prm`). Settings: %s. Written by "
              "`contrib/preset_study.py %s`. One thread per run, two runs at a time (%s)."
-             % (",".join(sorted(set("+".join(presets).split("+")))),
+             % (",".join(sorted({name for label in presets for name in label.split("+")})),
                 ", ".join(overrides) or "the scenes' own", " ".join(sys.argv[1:]), machine()),
              "",
              "| scene | a_i | preset | l_inf [mm] | vs reference | h_inf [mm] | vs reference "
