@@ -100,6 +100,9 @@ def parse_arguments():
                 or values[-1] <= 0 or refinement_ratio(values) is None):
             parser.error("--%s: three or more positive values, coarse to fine, with one "
                          "ratio between successive values" % name)
+    for name in ("h_step", "dt_spacing"):
+        if getattr(args, name) <= 0:
+            parser.error("--%s: a positive value" % name.replace("_", "-"))
     if args.normalised_end_time is not None and args.normalised_end_time <= 0:
         parser.error("--normalised-end-time: a positive t/tau_c")
     return args
