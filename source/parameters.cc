@@ -197,6 +197,21 @@ namespace PFEM
                         "0.2286",
                         Patterns::Double(0.),
                         "Height of the side walls [m].");
+      prm.declare_entry("Particle arrangement",
+                        "square",
+                        Patterns::Selection("square|hexagonal"),
+                        "The initial grid of the material particles. square: "
+                        "rows and columns Remeshing/Particle spacing h apart, "
+                        "whose squares have four points on one circle, so "
+                        "that round-off decides each square's Delaunay "
+                        "diagonal once the particles creep. hexagonal: "
+                        "equilateral triangles of side h sqrt(2/sqrt(3)) = "
+                        "1.075 h (one particle per h^2), every other row "
+                        "shifted by half a side and one particle longer, "
+                        "stretched a little to fit the block: each triangle "
+                        "is Delaunay by a margin. Wall particles stay on the "
+                        "square grid. See doc/results.md, \"The hexagonal "
+                        "arrangement\".");
       prm.declare_entry("Wall layers",
                         "2",
                         Patterns::Integer(1, 10),
@@ -820,6 +835,7 @@ namespace PFEM
       scene.tank_width   = prm.get_double("Tank width");
       scene.tank_height  = prm.get_double("Tank height");
       scene.wall_layers  = prm.get_integer("Wall layers");
+      scene.hexagonal_arrangement = prm.get("Particle arrangement") == "hexagonal";
       scene.normalised_end_time = prm.get_double("Normalised end time");
       scene.door_speed          = prm.get_double("Door speed");
       scene.deposit_thickness   = prm.get_double("Deposit thickness");
@@ -1128,6 +1144,9 @@ namespace PFEM
               "must be >= Scene/Block width (the block must fit in the tank)");
       require(scene.tank_height >= h, "Scene/Tank height", scene.tank_height, one_spacing.str());
       require_affordable_spacing(scene, remeshing);
+      require(!scene.hexagonal_arrangement || scene.block_width + 1.5 * h < scene.tank_width,
+              "Scene/Tank width", scene.tank_width,
+              "must exceed Scene/Block width + 1.5 Remeshing/Particle spacing with Scene/Particle arrangement = hexagonal (room between the block and the right wall for a door)");
       require(scene.door_speed == 0. || scene.block_width + h < scene.tank_width,
               "Scene/Door speed", scene.door_speed,
               "needs room for the door: Block width + Particle spacing < Tank width");

@@ -28,6 +28,11 @@ pfem_expect_failure(step_pfem_stable_step_below_minimum
   "step 1 at t = 0 s: the stable time step C h / |v|max = 2e-09 s (|v|max = 1e+06 m/s) is below Time stepping/Minimum time step = 1e-07 s; stopping"
   ${CMAKE_CURRENT_SOURCE_DIR}/column_collapse_coarse.prm --set "Scene/Door speed=1e6"
   --set Output/Directory=stable_step_below_minimum --overwrite)
+# The triangular grid needs room between the block and the right wall:
+# refused in a tank the block fills.
+pfem_expect_failure(step_pfem_hexagonal_block_fills_tank
+  "Scene/Tank width = 0.1 is not allowed: must exceed Scene/Block width + 1.5 Remeshing/Particle spacing with Scene/Particle arrangement = hexagonal"
+  ${CMAKE_CURRENT_SOURCE_DIR}/hydrostatic_column.prm --set "Scene/Particle arrangement=hexagonal")
 add_test(NAME step_pfem_help COMMAND step-pfem --help)
 set_tests_properties(step_pfem_help PROPERTIES PASS_REGULAR_EXPRESSION "usage: step-pfem scene.prm")
 

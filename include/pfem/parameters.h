@@ -81,6 +81,7 @@ namespace PFEM
       double      tank_width;   ///< distance between the side walls [m]
       double      tank_height;  ///< height of the side walls [m]
       unsigned int wall_layers; ///< rows of fixed particles per wall
+      bool hexagonal_arrangement; ///< material on a triangular grid, not a square one
       double normalised_end_time; ///< t/tau_c, tau_c = sqrt(block height/g); 0: unused
       double door_speed;          ///< 0: door removed at t = 0; else lifted [m/s]
       double deposit_thickness;   ///< l_inf: the deposit must be this thick [m]
