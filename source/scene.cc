@@ -60,8 +60,10 @@ namespace PFEM
     add_hexagonal_block(const Parameters::Scene &scene, const double h, ParticleCloud<2> &particles)
     {
       const double       side   = hexagonal_side(h);
-      const unsigned int nx     = std::max(n_spacings(scene.block_width, side), 1u);
-      const unsigned int ny     = std::max(n_spacings(scene.block_height, side * std::sqrt(3.) / 2.), 1u);
+      // At least 1 each: the block is at least h wide and high
+      // (check_scene()), and h / 1.075 h and h / 0.93 h round to 1.
+      const unsigned int nx     = n_spacings(scene.block_width, side);
+      const unsigned int ny     = n_spacings(scene.block_height, side * std::sqrt(3.) / 2.);
       const double       width  = scene.block_width / nx;
       const double       height = scene.block_height / ny;
       MaterialBlock      block{{}, scene.block_width + width};

@@ -10,8 +10,8 @@ namespace PFEM
    * The "tank" scene: a block of material particles on a regular grid (of
    * spacing h, or triangular with one particle per h^2: Scene/Particle
    * arrangement) against the left wall of an open tank; bottom, left and
-   * right walls are rows of fixed particles of spacing h. The material domain (its triangles
-   * include those that reach the first wall row) is
+   * right walls are rows of fixed particles of spacing h. The material
+   * domain (its triangles include those that reach the first wall row) is
    * [0, block width] x [0, block height].
    */
   void
