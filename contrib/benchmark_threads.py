@@ -9,8 +9,13 @@ machine's speed over minutes hits all of them alike. Keeps the fastest of
 the first one (doc/benchmark_threads.md). The supernodal factorisation is
 the only part of a step that uses the threads.
 
+With --scene, runs that scene file instead of the mesh-study geometry
+(--spacings is then ignored). --set Section/Entry=value (repeatable) sets
+an entry in every run.
+
 Usage: contrib/benchmark_threads.py [--build DIR] [--steps 10] [--threads 1,2]
                                     [--repeat 3] [--spacings 1p5mm,0p75mm,0p375mm]
+                                    [--scene FILE] [--set Section/Entry=value]...
                                     [--output FILE]
 """
 import argparse
@@ -35,8 +40,16 @@ def main():
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--spacings", default=",".join(SPACINGS),
                         help="comma-separated subset of: " + ", ".join(SPACINGS))
+    parser.add_argument("--scene", help="a scene file instead of the mesh-study geometry")
+    parser.add_argument("--set", action="append", default=[], dest="overrides",
+                        metavar="Section/Entry=value")
     parser.add_argument("--output", default=os.path.join(ROOT, "doc", "benchmark_threads.md"))
     args = parser.parse_args()
+    overrides = [tuple(part.strip() for part in text.split("=", 1)) for text in args.overrides]
+    if any(len(pair) != 2 or not pair[0] for pair in overrides):
+        sys.exit("--set: expected Section/Entry=value, got %s" % args.overrides)
+    if args.scene and not os.path.isfile(args.scene):
+        sys.exit("--scene %r: no such file" % args.scene)
     try:
         thread_counts = [int(t) for t in args.threads.split(",")]
     except ValueError:
@@ -46,23 +59,29 @@ def main():
         sys.exit("--threads, --repeat and --steps must be positive")
     binary = os.path.join(args.build, "step-pfem")
 
+    cases = ([("scene", os.path.abspath(args.scene))] if args.scene else
+             [(tag, None) for tag in args.spacings.split(",")])
+    geometry = ("`%s`" % os.path.relpath(os.path.abspath(args.scene), ROOT) if args.scene
+                else "Mesh-study geometry (a_i = 10)")
     lines = ["# One thread against several", "",
-             "Mesh-study geometry (a_i = 10), the first %d steps from rest (fewer where "
+             "%s, the first %d steps from rest (fewer where "
              "the scene ends first; the steps are counted in the table); the thread "
              "counts alternate within each of %d repetitions, and the fastest run of each "
              "case is kept. Written by `%s`. Machine: %s; %s." % (
-                 args.steps, args.repeat,
+                 geometry, args.steps, args.repeat,
                  shlex.join(["contrib/benchmark_threads.py"] + sys.argv[1:]),
                  benchmark.machine(), benchmark.build_flavour(args.build)),
              "", "| h | mesh nodes | threads | steps | nonlinear iterations | ms per step "
              "| ms of linear solve per step | step speed-up | solve speed-up | peak RSS [MB] |",
              "|---|---|---|---|---|---|---|---|---|---|"]
-    extra = "subsection Time stepping\n  set Maximum steps = %d\nend\n" % args.steps
+    extra = ("subsection Time stepping\n  set Maximum steps = %d\nend\n" % args.steps +
+             benchmark.prm_entries(overrides))
     with tempfile.TemporaryDirectory() as workdir:
-        for tag in args.spacings.split(","):
-            if tag not in SPACINGS:
-                sys.exit("--spacings: %r is none of %s" % (tag, ", ".join(SPACINGS)))
-            scene = benchmark_growth.mesh_study_scene(tag)
+        for tag, scene in cases:
+            if scene is None:
+                if tag not in SPACINGS:
+                    sys.exit("--spacings: %r is none of %s" % (tag, ", ".join(SPACINGS)))
+                scene = benchmark_growth.mesh_study_scene(tag)
             fastest, peak_rss_kb = {}, {}
             for _ in range(args.repeat):
                 for threads in thread_counts:
@@ -79,13 +98,16 @@ def main():
                 rss_kb = peak_rss_kb[threads]
                 steps = int(summary["steps"])
                 total, solve = float(timing["total"]), float(timing["3c linear solve"])
-                lines.append("| %g mm | %s | %d | %d | %s | %.0f | %.0f | %.2f | %.2f | %.0f |" % (
-                    1e3 * SPACINGS[tag], summary["mesh_nodes_final"], threads, steps,
+                spacing = "scene's" if args.scene else "%g mm" % (1e3 * SPACINGS[tag])
+                lines.append("| %s | %s | %d | %d | %s | %.1f | %.1f | %.2f | %.2f | %.0f |" % (
+                    spacing, summary["mesh_nodes_final"], threads, steps,
                     summary["nonlinear_iterations"], 1e3 * total / steps,
                     1e3 * solve / steps, float(first["total"]) / total,
                     float(first["3c linear solve"]) / solve, rss_kb / 1024))
                 print(lines[-1], flush=True)
     lines += ["", "Speed-ups: the time of the first thread count over this one's. "
+              "Entries set in every run: %s. " % (
+                  ", ".join("`%s = %s`" % pair for pair in overrides) or "none") +
               "The factorisation gives the same results to the bit for every thread "
               "count (`tests/sparse_ldlt`; `doc/intro.md`, section 2)."]
     with open(args.output, "w") as f:

@@ -1,5 +1,4 @@
 #include <deal.II/base/index_set.h>
-#include <deal.II/base/multithread_info.h>
 #include <deal.II/base/symmetric_tensor.h>
 
 #include <deal.II/dofs/dof_renumbering.h>
@@ -15,6 +14,7 @@
 
 #include <pfem/flow_solver.h>
 #include <pfem/sparse_ldlt.h>
+#include <pfem/worker_pool.h>
 
 #include <Eigen/Dense>
 #include <Eigen/SparseCholesky>
@@ -122,31 +122,6 @@ namespace PFEM
         : NumericalFailure("the assembled system contains NaN or infinite values")
       {}
     };
-
-
-
-    /**
-     * Threads of the supernodal factorisation: DEAL_II_NUM_THREADS where
-     * that is a positive number, else all cores. The factor is the same to
-     * the bit for any number. The rest of the program runs on one thread
-     * (MPI_InitFinalize in main()): with deal.II's own threads on, the
-     * column tests' results changed in their 10th digit.
-     */
-    unsigned int
-    factorisation_threads()
-    {
-      static const unsigned int threads = []() -> unsigned int {
-        if (const char *text = std::getenv("DEAL_II_NUM_THREADS"))
-          {
-            char      *end   = nullptr;
-            const long count = std::strtol(text, &end, 10);
-            if (end != text && *end == '\0' && count > 0)
-              return std::min<long>(count, MultithreadInfo::n_cores());
-          }
-        return MultithreadInfo::n_cores();
-      }();
-      return threads;
-    }
 
 
 
@@ -1852,7 +1827,7 @@ namespace PFEM
     {
       if (!analyzed)
         {
-          factor.threads = factorisation_threads();
+          factor.threads = worker_threads();
           factor.analyze(rows.n, rows.row_start, rows.column);
           analyzed = true;
         }

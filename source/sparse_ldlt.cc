@@ -1,4 +1,5 @@
 #include <pfem/sparse_ldlt.h>
+#include <pfem/worker_pool.h>
 
 #include <Eigen/Dense>
 #include <Eigen/OrderingMethods>
@@ -11,8 +12,6 @@
 #include <functional>
 #include <numeric>
 #include <stdexcept>
-#include <system_error>
-#include <thread>
 
 namespace PFEM
 {
@@ -703,18 +702,9 @@ namespace PFEM
           next_subtree = subtree_roots.size(); // the others stop too
         }
     };
-    // If a thread cannot be started, the running ones take its subtrees.
-    std::vector<std::thread> helpers;
-    try
-      {
-        for (unsigned int t = 1; t < workspaces.size(); ++t)
-          helpers.emplace_back(factorize_subtrees, t);
-      }
-    catch (const std::system_error &)
-      {}
-    factorize_subtrees(0);
-    for (std::thread &helper : helpers)
-      helper.join();
+    // On the program's pool; in a smaller pool the caller takes the
+    // subtrees left over.
+    worker_pool().run(workspaces.size(), factorize_subtrees);
     for (const std::exception_ptr &error : failure)
       if (error)
         std::rethrow_exception(error);

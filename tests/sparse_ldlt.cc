@@ -9,13 +9,17 @@
 // one), and a zero pivot, which must be reported. Iterative
 // refinement (refine_solution) must repair a factor made inaccurate by a
 // small pivot, and report the backward error when it may not refine; and
-// it must bring a factor in single precision to double's accuracy.
+// it must bring a factor in single precision to double's accuracy. The
+// threads come from a WorkerPool, which must run every job once and
+// rethrow the failure of the lowest one.
 
 #include <pfem/sparse_ldlt.h>
+#include <pfem/worker_pool.h>
 
 #include <cmath>
 #include <map>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "tests.h"
@@ -316,6 +320,37 @@ namespace
                                         refined.steps <= 5)
                     << std::endl;
   }
+
+
+
+  /// A pool of `pool_threads` threads runs five jobs, of which jobs 3 and 1
+  /// (if throws) fail: each job must run once, and job 1's failure must be
+  /// the one rethrown. Returns whether both held, over 100 rounds.
+  bool
+  worker_pool_runs_each_job_once(const unsigned int pool_threads, const bool throws)
+  {
+    WorkerPool pool(pool_threads, std::chrono::microseconds(100));
+    for (int round = 0; round < 100; ++round)
+      {
+        std::vector<int> runs(5, 0);
+        std::string      rethrown;
+        try
+          {
+            pool.run(runs.size(), [&](const unsigned int t) {
+              ++runs[t];
+              if (throws && (t == 3 || t == 1))
+                throw std::runtime_error("job " + std::to_string(t));
+            });
+          }
+        catch (const std::runtime_error &failure)
+          {
+            rethrown = failure.what();
+          }
+        if (runs != std::vector<int>(5, 1) || rethrown != (throws ? "job 1" : ""))
+          return false;
+      }
+    return true;
+  }
 } // namespace
 
 
@@ -344,6 +379,15 @@ main()
                   << std::endl;
   dealii::deallog << "zero pivots in 50 blocks, 2 threads: reported: "
                   << PFEMTests::check(zero_pivot_reported(50, 2)) << std::endl;
+
+  for (const unsigned int pool_threads : {1u, 2u})
+    for (const bool throws : {false, true})
+      dealii::deallog << "worker pool of " << pool_threads << " threads, 5 jobs"
+                      << (throws ? ", jobs 1 and 3 failing" : "")
+                      << ": each run once" << (throws ? ", job 1's failure rethrown" : "")
+                      << ": "
+                      << PFEMTests::check(worker_pool_runs_each_job_once(pool_threads, throws))
+                      << std::endl;
 
   check_refinement();
   check_single_precision("grid 20x20 with Dirichlet nodes", saddle_point_matrix(20, 20, 0, true));

@@ -191,6 +191,7 @@ namespace PFEM
    * the condition number and are meant to be refined (refine_solution).
    *
    * With threads > 1 (set before analyze()), the threads of factorize()
+   * (from worker_pool(); if it has fewer, the caller takes the rest)
    * share out disjoint subtrees of the elimination tree, and the
    * supernodes above them follow on one thread. Every front is summed and
    * factorised in the same order as with one thread, so the factor is bit
