@@ -40,20 +40,10 @@ namespace PFEM
   WorkerPool::run(const unsigned int n, const std::function<void(unsigned int)> &work)
   {
     failure.assign(n, nullptr);
-    const auto guarded = [this, &work](const unsigned int t) {
-      try
-        {
-          work(t);
-        }
-      catch (...)
-        {
-          failure[t] = std::current_exception();
-        }
-    };
+    job    = &work;
+    n_jobs = n;
     if (n > 1)
       {
-        job        = &work;
-        n_jobs     = n;
         unfinished = helpers.size();
         {
           std::lock_guard<std::mutex> lock(mutex);
@@ -61,10 +51,10 @@ namespace PFEM
         }
         wake.notify_all();
       }
-    guarded(0);
+    run_job(0);
     // Jobs beyond the helpers (a smaller pool than asked for) run here.
     for (unsigned int t = size(); t < n; ++t)
-      guarded(t);
+      run_job(t);
     if (n > 1)
       while (unfinished.load(std::memory_order_acquire) != 0)
         std::this_thread::yield();
@@ -93,17 +83,23 @@ namespace PFEM
             return;
         }
         if (t < n_jobs)
-          {
-            try
-              {
-                (*job)(t);
-              }
-            catch (...)
-              {
-                failure[t] = std::current_exception();
-              }
-          }
+          run_job(t);
         unfinished.fetch_sub(1, std::memory_order_release);
+      }
+  }
+
+
+
+  void
+  WorkerPool::run_job(const unsigned int t)
+  {
+    try
+      {
+        (*job)(t);
+      }
+    catch (...)
+      {
+        failure[t] = std::current_exception();
       }
   }
 

@@ -51,8 +51,13 @@ namespace PFEM
     run(const unsigned int n, const std::function<void(unsigned int)> &job);
 
   private:
+    /// Helper t's loop: poll, sleep, run its job of each generation.
     void
     serve(const unsigned int t);
+
+    /// Job t of the current generation; its failure goes to failure[t].
+    void
+    run_job(const unsigned int t);
 
     const std::chrono::microseconds spin_time;
     std::vector<std::thread>        helpers;
