@@ -16,11 +16,11 @@ namespace PFEM
   /**
    * A fixed team of threads for the supernodal factorisation, which runs
    * once or more per Picard iteration. Starting a thread or waking a
-   * sleeping one costs 40-70 us on the 2-core VMs, a tenth of a small
-   * column's factorisation: so a helper that has finished a job keeps
-   * polling for the next one for `spin_time`, yielding its core to any
-   * other runnable thread (two runs on two cores lose nothing), and only
-   * then sleeps until woken.
+   * sleeping one costs 40-70 us on the 2-core VMs, about 6% of a small
+   * column's linear solve (1.1 ms): so a helper that has finished a job
+   * keeps polling for the next one for `spin_time`, yielding its core to
+   * any other runnable thread (the test suite, two runs at a time, is not
+   * slowed by it), and only then sleeps until woken.
    *
    * One job at a time, from one calling thread; a job must not start
    * another.
