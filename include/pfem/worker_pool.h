@@ -44,11 +44,11 @@ namespace PFEM
       return helpers.size() + 1;
     }
 
-    /// Run job(t) for t = 0, ..., n - 1 (n at most size()), t = 0 on the
-    /// calling thread, and return when all are done. Rethrows the failure
-    /// of the lowest t.
+    /// Run work(t) for t = 0, ..., n - 1 and return when all are done:
+    /// t = 0 and every t >= size() on the calling thread, the others on
+    /// the helpers. Rethrows the failure of the lowest t.
     void
-    run(const unsigned int n, const std::function<void(unsigned int)> &job);
+    run(const unsigned int n, const std::function<void(unsigned int)> &work);
 
   private:
     /// Helper t's loop: poll, sleep, run its job of each generation.
