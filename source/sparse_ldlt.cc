@@ -687,8 +687,7 @@ namespace PFEM
       }
 
     // Each thread takes the next subtree, those with the most work first.
-    std::vector<std::exception_ptr> failure(workspaces.size());
-    std::atomic<std::size_t>        next_subtree{0};
+    std::atomic<std::size_t> next_subtree{0};
     const auto factorize_subtrees = [&](const unsigned int t) {
       try
         {
@@ -698,16 +697,13 @@ namespace PFEM
         }
       catch (...)
         {
-          failure[t]   = std::current_exception();
           next_subtree = subtree_roots.size(); // the others stop too
+          throw;
         }
     };
-    // On the program's pool; in a smaller pool the caller takes the
-    // subtrees left over.
+    // On the program's pool, which rethrows the failure of the lowest
+    // thread; in a smaller pool the caller takes the subtrees left over.
     worker_pool().run(workspaces.size(), factorize_subtrees);
-    for (const std::exception_ptr &error : failure)
-      if (error)
-        std::rethrow_exception(error);
     for (const int s : top_supernodes)
       factorize_supernode(s, value, workspaces[0]);
   }
