@@ -11,7 +11,11 @@ observed order is
 p = log(|f1 - f2| / |f2 - f3|) / log(r) and the Richardson estimate of the
 limit f3 + (f3 - f2) / (r^p - 1). The surface y(x) at the end gives the same
 from the RMS differences of successive runs, and each run's RMS difference
-to the finest run of its sequence.
+to the finest run of its sequence. In dt the runs share their particles, so
+the particles' RMS distance between their final positions (particles.csv)
+gives a third measure: unlike the surface, which jumps by up to a spacing
+where a particle crosses into the next column of width h, it moves
+continuously with the solution.
 
 --normalised-end-time T stops every run at t/tau_c = T instead of the scene's
 end time, for example during the flow (T = 1), before round-off has grown.
@@ -170,18 +174,35 @@ def sequence_lines(name, points, results, run_dir, floor_point, args):
     if ran:
         successive[1:] = [1e3 * mesh_study.surface_difference(run_dir(b), run_dir(a))
                           for a, b in zip(points, points[1:])]
+    # In dt the runs share their particles (one spacing): the particles'
+    # RMS distance to the previous and to the finest run, and how many match.
+    by_particle = name == "dt" and ran
+    spacing = 1e-3 * args.dt_spacing
+
+    def particles_to(a, b):
+        distance, matched = mesh_study.particle_difference(run_dir(a), run_dir(b), spacing)
+        return "%.4f (%d)" % (1e3 * distance, matched)
+
     lines = ["## In %s (%s)" % (name, fixed), "",
              "| %s | l_inf [mm] | h_inf [mm] | volume change | surface to the previous run "
-             "[mm] | surface to the finest run [mm] | steps | wall time [s] |" % name,
-             "|---|---|---|---|---|---|---|---|"]
-    for p, r, step in zip(points, results, successive):
+             "[mm] | surface to the finest run [mm] |%s steps | wall time [s] |" % (
+                 name, " particles to the previous run [mm] (matched) | particles to the "
+                 "finest run [mm] (matched) |" if by_particle else ""),
+             "|---|---|---|---|---|---|%s---|---|" % ("---|---|" if by_particle else "")]
+    for k, (p, r, step) in enumerate(zip(points, results, successive)):
         value = "%g mm" % p[0] if name == "h" else "%g s" % p[1]
         to_finest = (1e3 * mesh_study.surface_difference(run_dir(p), finest)
                      if ran and p != points[-1] else None)
-        lines.append("| %s | %s | %s | %s%% | %s | %s | %s | %s |" % (
+        particle_cells = ""
+        if by_particle:
+            particle_cells = " %s | %s |" % (
+                particles_to(p, points[k - 1]) if k > 0 else "",
+                particles_to(p, points[-1]) if p != points[-1] else "")
+        lines.append("| %s | %s | %s | %s%% | %s | %s |%s %s | %s |" % (
             value, r["l_inf_mm"] or r["outcome"], r["h_inf_mm"], r["volume_change_pct"],
             "" if step is None else "%.3f" % step,
-            "" if to_finest is None else "%.3f" % to_finest, r["steps"], r["wall_time_s"]))
+            "" if to_finest is None else "%.3f" % to_finest, particle_cells,
+            r["steps"], r["wall_time_s"]))
     lines.append("")
     if not ran:
         return lines
@@ -192,10 +213,18 @@ def sequence_lines(name, points, results, run_dir, floor_point, args):
             "%.2f (limit %.1f mm)" % order for order in orders)))
     lines.append("- surface: observed orders %s" % ", ".join(
         "%.2f" % p for p in difference_orders(successive[1:], ratio)))
+    if by_particle:
+        distances = [mesh_study.particle_difference(run_dir(b), run_dir(a), spacing)[0]
+                     for a, b in zip(points, points[1:])]
+        lines.append("- particles: observed orders %s" % ", ".join(
+            "%.2f" % p for p in difference_orders(distances, ratio)))
     if floor_point:
         floor = 1e3 * mesh_study.surface_difference(run_dir(floor_point), finest)
         lines.append("- round-off floor: the finest run with dt_max %g relative longer ends "
                      "%.3f mm RMS from it" % (FLOOR_FACTOR - 1, floor))
+        if by_particle:
+            lines.append("  (its particles %s mm from the finest run's)" %
+                         particles_to(floor_point, points[-1]))
     lines.append("")
     return lines
 

@@ -76,6 +76,35 @@ def surface_difference(run_dir, reference_dir):
     return math.sqrt(sum((y - at(x)) ** 2 for x, y in a) / len(a))
 
 
+def read_particles(run_dir):
+    """The final material particles of a run, {id: (x0, y0, x, y)} [m]:
+    where each started (or was inserted) and where it ended."""
+    path = os.path.join(run_dir, "particles.csv")
+    if not os.path.exists(path):
+        return {}
+    return {int(float(r["id"])): tuple(float(r[k]) for k in ("x0_m", "y0_m", "x_m", "y_m"))
+            for r in validate_columns.read_csv(path)}
+
+
+def particle_difference(run_dir, reference_dir, spacing):
+    """RMS distance [m] between the final positions of the particles both
+    runs have, and how many those are. Both have a particle if it has the
+    same id and started within spacing/4 of the same place in both: an
+    initial one that neither run removed, or one inserted at (nearly) the
+    same place and time. A particle moves continuously with the solution,
+    unlike the surface y(x), which jumps when a particle crosses into
+    another column of width h; so this measure can show an order where the
+    surface's jumps hide it. Only runs of one spacing share particles."""
+    a, b = read_particles(run_dir), read_particles(reference_dir)
+    limit = (spacing / 4) ** 2
+    common = [i for i in a.keys() & b.keys()
+              if (a[i][0] - b[i][0]) ** 2 + (a[i][1] - b[i][1]) ** 2 <= limit]
+    if not common:
+        return float("nan"), 0
+    total = sum((a[i][2] - b[i][2]) ** 2 + (a[i][3] - b[i][3]) ** 2 for i in common)
+    return math.sqrt(total / len(common)), len(common)
+
+
 def plot_profiles(curves, path, title):
     """The final deposit surfaces of curves = [(legend label, run directory)]
     overlaid, into the PNG path."""

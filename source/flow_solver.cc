@@ -325,6 +325,9 @@ namespace PFEM
 
     const bool transient = problem.time_step > 0.;
     inertia_coefficient  = transient ? problem.density / problem.time_step : 0.;
+    const double tau_time = parameters.pspg_time_scale > 0. ? parameters.pspg_time_scale :
+                                                              problem.time_step;
+    stabilisation_inertia = transient ? problem.density / tau_time : 0.;
     compressibility_coefficient =
       transient ? 1. / (problem.bulk_modulus * problem.time_step) : 0.;
 
@@ -744,7 +747,7 @@ namespace PFEM
     if (parameters.discretisation != Discretisation::p1p1_pspg)
       return 0.;
     return 1. / (parameters.pspg_viscous_constant * mean_viscosity / (h * h) +
-                 parameters.pspg_inertia_constant * inertia_coefficient);
+                 parameters.pspg_inertia_constant * stabilisation_inertia);
   }
 
 

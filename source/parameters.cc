@@ -437,6 +437,18 @@ namespace PFEM
                         "factorisation. 0: remesh every step, as the "
                         "publication does. Trades accuracy for speed: see "
                         "doc/results.md.");
+      prm.declare_entry("Remesh interval",
+                        "0",
+                        Patterns::Double(0.),
+                        "[s] Remesh at the times k * this (k = 1, 2, ...), the "
+                        "steps shortened to land on them, and in between only "
+                        "once a particle has moved Remesh displacement * h "
+                        "(0: never). The remesh times then do not depend on "
+                        "the time step, as a study of the time-step error "
+                        "needs. Make it a multiple of the time step, or the "
+                        "steps before each remesh are cut short. 0: off (the "
+                        "displacement alone decides). Else at least Time "
+                        "stepping/Maximum time step.");
       prm.leave_subsection();
     }
 
@@ -537,6 +549,15 @@ namespace PFEM
                         "2",
                         Patterns::Double(0.),
                         "c_rho in tau = 1/(c_mu mu/h^2 + c_rho rho/dt).");
+      prm.declare_entry("PSPG time scale",
+                        "0",
+                        Patterns::Double(0.),
+                        "[s] T > 0: tau = 1/(c_mu mu/h^2 + c_rho rho/T), the "
+                        "same whatever the step; 0: T = dt, so that tau, and "
+                        "with it the solution, changes with dt and shrinks "
+                        "with it (less pressure stabilisation as dt -> 0). A "
+                        "fixed T lets the results converge as dt shrinks "
+                        "(doc/results.md, \"Orders in the time step\").");
       prm.declare_entry("PSPG inertia residual",
                         "false",
                         Patterns::Bool(),
@@ -911,6 +932,7 @@ namespace PFEM
       remeshing.insertion_radius = prm.get_double("Insertion radius");
       remeshing.drop_dry_wall_triangles = prm.get_bool("Drop dry wall triangles");
       remeshing.remesh_displacement     = prm.get_double("Remesh displacement");
+      remeshing.remesh_interval         = prm.get_double("Remesh interval");
       prm.leave_subsection();
       return remeshing;
     }
@@ -951,6 +973,7 @@ namespace PFEM
       solver.carry_edge_velocities = prm.get("Taylor-Hood edge velocity") == "carried";
       solver.pspg_viscous_constant    = prm.get_double("PSPG viscous constant");
       solver.pspg_inertia_constant    = prm.get_double("PSPG inertia constant");
+      solver.pspg_time_scale          = prm.get_double("PSPG time scale");
       solver.pspg_inertia_residual    = prm.get_bool("PSPG inertia residual");
       solver.lag_stabilisation        = prm.get_bool("Lag stabilisation");
       solver.reassemble_viscous_only  = prm.get_bool("Reassemble viscous part only");
@@ -1102,6 +1125,11 @@ namespace PFEM
                          "Flow solver/Discretisation = P1-P1 PSPG: set it to uniform "
                          "for Taylor-Hood");
       require(time.courant_number > 0, "Time stepping/Courant number", time.courant_number, "must be > 0");
+      require(remeshing.remesh_interval == 0. || remeshing.remesh_interval >= time.max_time_step,
+              "Remeshing/Remesh interval",
+              remeshing.remesh_interval,
+              "must be 0 (off) or at least Time stepping/Maximum time step = " +
+                number_text(time.max_time_step) + " [s]");
     }
 
 

@@ -178,6 +178,12 @@ namespace PFEM
     remesh(const std::vector<Point<dim>> &triangulated_positions);
     bool
     remesh_due() const;
+    /// Remeshing/Remesh interval: the number of whole intervals up to t.
+    long
+    remesh_intervals_up_to(const double t) const;
+    /// Remeshing/Remesh interval: the time left to the next remesh time.
+    double
+    time_to_next_interval() const;
     /// Whether the particles moved since the mesh was made (a kept mesh).
     bool
     mesh_has_moved() const;
@@ -241,6 +247,8 @@ namespace PFEM
     write_timing(const double segment_time) const;
     void
     write_profile(const Deposit &deposit) const;
+    void
+    write_final_particles() const;
     double
     max_particle_speed() const;
     double
@@ -290,6 +298,7 @@ namespace PFEM
     // Where the particles were at the last remesh, and whether the flow
     // solver has yet to see that mesh (else it only moved with them).
     std::vector<Point<dim>> position_at_remesh;
+    double                  time_of_last_remesh = 0.;
     bool                    mesh_is_new = true;
 
     // Remeshing/Free-surface alpha: the ids of the particles of the current
@@ -393,7 +402,8 @@ namespace PFEM
         build_mesh(particles, alpha_shape, mesh);
       mesh_is_new = mesh_is_new || !same_cells;
     }
-    position_at_remesh = triangulated_positions;
+    position_at_remesh  = triangulated_positions;
+    time_of_last_remesh = time;
   }
 
 
@@ -441,17 +451,43 @@ namespace PFEM
   // In between it is a Lagrangian mesh: its vertices move with the particles
   // and nothing is inserted or removed. f is at most 1/2, so that no
   // particle gets far through a gap of the mesh it does not see.
+  //
+  // With Remeshing/Remesh interval = T > 0, it is also rebuilt at the times
+  // k T, which the steps land on (next_time_step()); f = 0 then means no
+  // other remesh. The remesh times are the same for every time step, so
+  // that a sequence of steps sees the same remeshes.
   bool
   PFEMProblem::remesh_due() const
   {
-    const double f = parameters.remeshing.remesh_displacement;
-    if (f == 0. || position_at_remesh.size() != particles.size())
+    const double f        = parameters.remeshing.remesh_displacement;
+    const double interval = parameters.remeshing.remesh_interval;
+    if (position_at_remesh.size() != particles.size())
       return true;
+    if (interval > 0. && remesh_intervals_up_to(time) > remesh_intervals_up_to(time_of_last_remesh))
+      return true;
+    if (f == 0.)
+      return interval == 0.;
     const double limit_squared = (f * h) * (f * h);
     for (unsigned int i = 0; i < particles.size(); ++i)
       if ((particles.position[i] - position_at_remesh[i]).norm_square() > limit_squared)
         return true;
     return false;
+  }
+
+
+  // A time that round-off leaves a hair short of k T counts as k T.
+  long
+  PFEMProblem::remesh_intervals_up_to(const double t) const
+  {
+    return static_cast<long>(std::floor(t / parameters.remeshing.remesh_interval + 1e-9));
+  }
+
+
+  double
+  PFEMProblem::time_to_next_interval() const
+  {
+    const double interval = parameters.remeshing.remesh_interval;
+    return (remesh_intervals_up_to(time) + 1) * interval - time;
   }
 
 
@@ -898,6 +934,30 @@ namespace PFEM
   }
 
 
+  // The material particles at the end, by id, with where each started (or
+  // was inserted). A particle keeps its id through the run, so two runs of
+  // a scene can be compared particle by particle (contrib/convergence_orders.py
+  // does, for the time step).
+  void
+  PFEMProblem::write_final_particles() const
+  {
+    CsvWriter file;
+    file.open(parameters.output.directory + "/particles.csv",
+              {"id", "x0_m", "y0_m", "x_m", "y_m", "u_m_s", "v_m_s", "pressure_Pa"});
+    for (unsigned int i = 0; i < particles.size(); ++i)
+      if (!particles.is_wall(i))
+        file.write_row({double(particles.id[i]),
+                        particles.initial_position[i][0],
+                        particles.initial_position[i][1],
+                        particles.position[i][0],
+                        particles.position[i][1],
+                        particles.velocity[i][0],
+                        particles.velocity[i][1],
+                        particles.pressure[i]});
+    file.finish();
+  }
+
+
   // The largest distance of a material particle from where it started (or
   // was inserted): the creep of a column that should stay at rest.
   double
@@ -1033,7 +1093,8 @@ namespace PFEM
     is_result_file(const std::string &name)
     {
       for (const char *result : {"time_series.csv", "time_series.csv.part", "summary.csv",
-                                 "profile.csv", "timing.csv", "checkpoint.bin", "solution.pvd",
+                                 "profile.csv", "particles.csv", "timing.csv",
+                                 "checkpoint.bin", "solution.pvd",
                                  "parameters.prm"})
         if (name == result)
           return true;
@@ -1362,6 +1423,7 @@ namespace PFEM
       std::cout << "  " << name << " = " << value << std::endl;
 
     write_profile(deposit);
+    write_final_particles();
     if (const unsigned long fallbacks = flow_solver.single_precision_fallbacks())
       std::cout << "note: on " << fallbacks
                 << " meshes a solve of Supernodal_LDLT_single did not refine to Flow "
@@ -1510,7 +1572,8 @@ namespace PFEM
   }
 
 
-  // The stable step, no longer than the rest of the run and no more than the
+  // The stable step, no longer than the rest of the run (or than the time to
+  // the next remesh time, with a remesh interval) and no more than the
   // growth factor times the last accepted step (after a cut, the step grows
   // back gradually). A stable step below the minimum (a particle, or the
   // door, far too fast for the spacing) stops the run.
@@ -1530,6 +1593,8 @@ namespace PFEM
     double next = std::min(stable, parameters.time.end_time - time);
     if (last_time_step > 0.)
       next = std::min(next, parameters.time.growth_factor * last_time_step);
+    if (parameters.remeshing.remesh_interval > 0.)
+      next = std::min(next, time_to_next_interval());
     return next;
   }
 

@@ -112,6 +112,16 @@ pfem_expect_failure(step_pfem_set_unknown_entry
   "--set 'Remeshing/Alpah=1.3'"
   ${CMAKE_CURRENT_SOURCE_DIR}/hydrostatic_column.prm --set Remeshing/Alpah=1.3)
 
+# The observed order of the time discretisation (tests/time_step_order.py):
+# four step sizes on one mesh, the particles' final positions compared.
+add_test(NAME step_pfem_time_step_order
+  COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/time_step_order.py $<TARGET_FILE:step-pfem>
+          ${CMAKE_CURRENT_SOURCE_DIR}/column_collapse_coarse.prm
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/time_step_order)
+file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/time_step_order)
+set_tests_properties(step_pfem_time_step_order PROPERTIES
+  PASS_REGULAR_EXPRESSION "time step order: first, as expected")
+
 # Refusal to mix two runs' results, bit-identical restart, progress on stderr
 # (tests/run_control.sh): a scene and the parameter files read after it,
 # stopped after stop_step steps and continued, in its own working directory.
@@ -131,6 +141,9 @@ pfem_run_control(run_control_taylor_hood 20 column_taylor_hood.prm)
 # fall on steps that did not remesh, and the continued run must rebuild the
 # moved mesh from the positions at the last remesh.
 pfem_run_control(run_control_kept_mesh 20 dam_break_short.prm data/remesh_displacement.prm)
+# Remeshes at fixed times: the continued run must find the next one from
+# the time it continues at (step 20 falls between two of them).
+pfem_run_control(run_control_remesh_interval 20 dam_break_short.prm data/remesh_interval.prm)
 # Remeshing/Free-surface alpha: the continued run must rebuild its mesh with
 # the exposed particles of the mesh before it. Stopped at step 300 of 349 of
 # the Koshizuka-Oka scene, while the water runs up the far wall: there the

@@ -84,6 +84,9 @@ main(int argc, char **argv)
                  "subsection Remeshing\n  set Volume correction time = 1e-3\nend\n"
                  "subsection Time stepping\n  set Maximum time step = 1e-4\n"
                  "  set Maximum time step at rest = 1e-2\nend\n");
+  check_rejected("remesh_interval_below_time_step",
+                 "subsection Remeshing\n  set Remesh interval = 1e-5\nend\n"
+                 "subsection Time stepping\n  set Maximum time step = 1e-4\nend\n");
   check_rejected("rest_time_step_below_time_step",
                  "subsection Time stepping\n  set Maximum time step = 1e-4\n"
                  "  set Maximum time step at rest = 1e-5\nend\n");

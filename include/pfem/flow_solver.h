@@ -538,6 +538,8 @@ namespace PFEM
     /// rho/dt and 1/(kappa dt) of the step; both 0 for steady Stokes.
     double inertia_coefficient         = 0.;
     double compressibility_coefficient = 0.;
+    /// rho/T in tau: T the PSPG time scale, or dt without one (0: steady)
+    double stabilisation_inertia = 0.;
 
     /// Serial copies of solution and previous_solution, read by the cell
     /// loops (fast element access).

@@ -143,6 +143,9 @@ namespace PFEM
       /// Remesh once a particle has moved this * h since the last remesh
       /// (0: every step); in between the mesh moves with the particles.
       double remesh_displacement;
+      /// [s] Also remesh at the times k * this, steps shortened to land on
+      /// them; the displacement 0 then means no other remesh (0: off)
+      double remesh_interval;
     } remeshing;
 
     struct TimeStepping
@@ -184,6 +187,7 @@ namespace PFEM
       bool             carry_edge_velocities; ///< Taylor-Hood v_n at edges
       double           pspg_viscous_constant;
       double           pspg_inertia_constant;
+      double           pspg_time_scale; ///< [s] T in tau's rho/T; 0: the step dt
       bool             pspg_inertia_residual; ///< rho/dt (v - v_n) in R
       bool             lag_stabilisation; ///< tau_K from the step's first iterate
       bool             reassemble_viscous_only; ///< later iterations: see parameters.cc
