@@ -445,10 +445,11 @@ namespace PFEM
                         "once a particle has moved Remesh displacement * h "
                         "(0: never). The remesh times then do not depend on "
                         "the time step, as a study of the time-step error "
-                        "needs. Make it a multiple of the time step, or the "
-                        "steps before each remesh are cut short. 0: off (the "
-                        "displacement alone decides). Else at least Time "
-                        "stepping/Maximum time step.");
+                        "needs. Within two steps of a remesh time the rest "
+                        "is split into two equal steps (a multiple of the "
+                        "time step keeps it). 0: off (the displacement alone "
+                        "decides). Else at least Time stepping/Maximum time "
+                        "step.");
       prm.leave_subsection();
     }
 

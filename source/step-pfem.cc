@@ -159,12 +159,14 @@ namespace PFEM
     void
     start_run();
     double
-    next_time_step() const;
+    free_time_step() const;
+    double
+    landing_time_step(const double free_step) const;
     /// Solves the step, cutting dt until it is accepted; counts the cuts.
     FlowSolveReport
     solve_step(unsigned int &cuts);
     void
-    accept_step(const FlowSolveReport &report);
+    accept_step(const FlowSolveReport &report, const bool shortened_to_land);
     bool
     update_mesh();
     void
@@ -453,7 +455,7 @@ namespace PFEM
   // particle gets far through a gap of the mesh it does not see.
   //
   // With Remeshing/Remesh interval = T > 0, it is also rebuilt at the times
-  // k T, which the steps land on (next_time_step()); f = 0 then means no
+  // k T, which the steps land on (landing_time_step()); f = 0 then means no
   // other remesh. The remesh times are the same for every time step, so
   // that a sequence of steps sees the same remeshes.
   bool
@@ -1510,10 +1512,11 @@ namespace PFEM
     const unsigned int checkpoint_every = parameters.output.checkpoint_interval;
     while (time < end_time * (1. - 1e-12) && step < last_step)
       {
-        dt = next_time_step();
+        const double free_step = free_time_step();
+        dt                     = landing_time_step(free_step);
         unsigned int          cuts_this_step = 0;
         const FlowSolveReport report         = solve_step(cuts_this_step);
-        accept_step(report);
+        accept_step(report, cuts_this_step == 0 && dt < free_step);
 
         const bool write_this_step =
           parameters.output.vtu_interval > 0 &&
@@ -1572,13 +1575,12 @@ namespace PFEM
   }
 
 
-  // The stable step, no longer than the rest of the run (or than the time to
-  // the next remesh time, with a remesh interval) and no more than the
-  // growth factor times the last accepted step (after a cut, the step grows
-  // back gradually). A stable step below the minimum (a particle, or the
-  // door, far too fast for the spacing) stops the run.
+  // The stable step, no more than the growth factor times the last accepted
+  // step (after a cut, the step grows back gradually). A stable step below
+  // the minimum (a particle, or the door, far too fast for the spacing)
+  // stops the run.
   double
-  PFEMProblem::next_time_step() const
+  PFEMProblem::free_time_step() const
   {
     const double stable = stable_time_step();
     if (stable < parameters.time.min_time_step)
@@ -1590,12 +1592,28 @@ namespace PFEM
                 << parameters.time.min_time_step << " s; stopping";
         throw NumericalFailure(message.str());
       }
-    double next = std::min(stable, parameters.time.end_time - time);
     if (last_time_step > 0.)
-      next = std::min(next, parameters.time.growth_factor * last_time_step);
+      return std::min(stable, parameters.time.growth_factor * last_time_step);
+    return stable;
+  }
+
+
+  // The free step, shortened so that a step ends on the end time, and (with
+  // a remesh interval) on the next remesh time. Within two free steps of a
+  // remesh time, the rest is split into two equal steps rather than a free
+  // and a tiny one; a multiple of the free step keeps it. The factors
+  // 1 +- 1e-12 keep round-off in the remaining time from adding a step.
+  double
+  PFEMProblem::landing_time_step(const double free_step) const
+  {
+    double next = free_step;
     if (parameters.remeshing.remesh_interval > 0.)
-      next = std::min(next, time_to_next_interval());
-    return next;
+      {
+        const double remaining = time_to_next_interval();
+        if (remaining <= 2. * free_step * (1. + 1e-12))
+          next = remaining / std::ceil(remaining / free_step * (1. - 1e-12));
+      }
+    return std::min(next, parameters.time.end_time - time);
   }
 
 
@@ -1639,11 +1657,14 @@ namespace PFEM
   // The solved step is accepted: the particles move with its velocity (and
   // a law with dilatancy accumulates their strain first).
   void
-  PFEMProblem::accept_step(const FlowSolveReport &report)
+  PFEMProblem::accept_step(const FlowSolveReport &report, const bool shortened_to_land)
   {
     total_picard += report.nonlinear_iterations;
     steps_at_iteration_limit += report.at_iteration_limit;
-    last_time_step = dt;
+    // A step shortened to land on the end or a remesh time is no cut: the
+    // next one may grow from the step before it.
+    if (!shortened_to_land)
+      last_time_step = dt;
     if (rheology->uses_accumulated_strain())
       accumulate_strain(dt);
     remember_edge_velocities();
