@@ -179,9 +179,14 @@ def sequence_lines(name, points, results, run_dir, floor_point, args):
     by_particle = name == "dt" and ran
     spacing = 1e-3 * args.dt_spacing
 
-    def particles_to(a, b):
-        distance, matched = mesh_study.particle_difference(run_dir(a), run_dir(b), spacing)
-        return "%.4f (%d)" % (1e3 * distance, matched)
+    def particles_between(a, b):
+        return mesh_study.particle_difference(run_dir(a), run_dir(b), spacing)
+
+    def cell(difference):
+        return "%.4f (%d)" % (1e3 * difference[0], difference[1])
+
+    to_previous = ([None] + [particles_between(b, a) for a, b in zip(points, points[1:])]
+                   if by_particle else [])
 
     lines = ["## In %s (%s)" % (name, fixed), "",
              "| %s | l_inf [mm] | h_inf [mm] | volume change | surface to the previous run "
@@ -196,8 +201,8 @@ def sequence_lines(name, points, results, run_dir, floor_point, args):
         particle_cells = ""
         if by_particle:
             particle_cells = " %s | %s |" % (
-                particles_to(p, points[k - 1]) if k > 0 else "",
-                particles_to(p, points[-1]) if p != points[-1] else "")
+                cell(to_previous[k]) if k > 0 else "",
+                cell(particles_between(p, points[-1])) if p != points[-1] else "")
         lines.append("| %s | %s | %s | %s%% | %s | %s |%s %s | %s |" % (
             value, r["l_inf_mm"] or r["outcome"], r["h_inf_mm"], r["volume_change_pct"],
             "" if step is None else "%.3f" % step,
@@ -214,17 +219,15 @@ def sequence_lines(name, points, results, run_dir, floor_point, args):
     lines.append("- surface: observed orders %s" % ", ".join(
         "%.2f" % p for p in difference_orders(successive[1:], ratio)))
     if by_particle:
-        distances = [mesh_study.particle_difference(run_dir(b), run_dir(a), spacing)[0]
-                     for a, b in zip(points, points[1:])]
         lines.append("- particles: observed orders %s" % ", ".join(
-            "%.2f" % p for p in difference_orders(distances, ratio)))
+            "%.2f" % p for p in difference_orders([d for d, _ in to_previous[1:]], ratio)))
     if floor_point:
         floor = 1e3 * mesh_study.surface_difference(run_dir(floor_point), finest)
         lines.append("- round-off floor: the finest run with dt_max %g relative longer ends "
                      "%.3f mm RMS from it" % (FLOOR_FACTOR - 1, floor))
         if by_particle:
             lines.append("  (its particles %s mm from the finest run's)" %
-                         particles_to(floor_point, points[-1]))
+                         cell(particles_between(floor_point, points[-1])))
     lines.append("")
     return lines
 
