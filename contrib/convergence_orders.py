@@ -182,8 +182,8 @@ def sequence_lines(name, points, results, run_dir, floor_point, args):
     def particles_between(a, b):
         return mesh_study.particle_difference(run_dir(a), run_dir(b), spacing)
 
-    def cell(difference):
-        return "%.4f (%d)" % (1e3 * difference[0], difference[1])
+    def cell(difference):  # in um: the distances of small steps are well below 0.1 mm
+        return "%.3f (%d)" % (1e6 * difference[0], difference[1])
 
     to_previous = ([None] + [particles_between(b, a) for a, b in zip(points, points[1:])]
                    if by_particle else [])
@@ -191,8 +191,8 @@ def sequence_lines(name, points, results, run_dir, floor_point, args):
     lines = ["## In %s (%s)" % (name, fixed), "",
              "| %s | l_inf [mm] | h_inf [mm] | volume change | surface to the previous run "
              "[mm] | surface to the finest run [mm] |%s steps | wall time [s] |" % (
-                 name, " particles to the previous run [mm] (matched) | particles to the "
-                 "finest run [mm] (matched) |" if by_particle else ""),
+                 name, " particles to the previous run [um] (matched) | particles to the "
+                 "finest run [um] (matched) |" if by_particle else ""),
              "|---|---|---|---|---|---|%s---|---|" % ("---|---|" if by_particle else "")]
     for k, (p, r, step) in enumerate(zip(points, results, successive)):
         value = "%g mm" % p[0] if name == "h" else "%g s" % p[1]
@@ -226,7 +226,7 @@ def sequence_lines(name, points, results, run_dir, floor_point, args):
         lines.append("- round-off floor: the finest run with dt_max %g relative longer ends "
                      "%.3f mm RMS from it" % (FLOOR_FACTOR - 1, floor))
         if by_particle:
-            lines.append("  (its particles %s mm from the finest run's)" %
+            lines.append("  (its particles %s um from the finest run's)" %
                          cell(particles_between(floor_point, points[-1])))
     lines.append("")
     return lines

@@ -113,7 +113,7 @@ pfem_expect_failure(step_pfem_set_unknown_entry
   ${CMAKE_CURRENT_SOURCE_DIR}/hydrostatic_column.prm --set Remeshing/Alpah=1.3)
 
 # The observed order of the time discretisation (tests/time_step_order.py):
-# four step sizes on one mesh, the particles' final positions compared.
+# four step sizes on one mesh, two laws, the particles' final positions compared.
 add_test(NAME step_pfem_time_step_order
   COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/time_step_order.py $<TARGET_FILE:step-pfem>
           ${CMAKE_CURRENT_SOURCE_DIR}/column_collapse_coarse.prm
