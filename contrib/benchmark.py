@@ -142,12 +142,19 @@ def koshizuka_table(binary, workdir):
     return lines
 
 
+def entry_pairs(entries):
+    """['Entry=value', ...] -> [(Entry, value), ...], or None if an entry has
+    no '=' or no name."""
+    pairs = [tuple(part.strip() for part in entry.split("=", 1)) for entry in entries]
+    return None if any(len(pair) != 2 or not pair[0] for pair in pairs) else pairs
+
+
 def parse_variant(text, option):
     """'LABEL|Entry=value|...' -> (LABEL, [(Entry, value), ...]); exits with a
     message naming option when an entry has no '='."""
     label, *entries = text.split("|")
-    pairs = [tuple(part.strip() for part in entry.split("=", 1)) for entry in entries]
-    if any(len(pair) != 2 for pair in pairs):
+    pairs = entry_pairs(entries)
+    if pairs is None:
         sys.exit("%s %r: expected LABEL|Entry=value|..." % (option, text))
     return label, pairs
 

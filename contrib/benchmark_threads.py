@@ -45,8 +45,8 @@ def main():
                         metavar="Section/Entry=value")
     parser.add_argument("--output", default=os.path.join(ROOT, "doc", "benchmark_threads.md"))
     args = parser.parse_args()
-    overrides = [tuple(part.strip() for part in text.split("=", 1)) for text in args.overrides]
-    if any(len(pair) != 2 or not pair[0] for pair in overrides):
+    overrides = benchmark.entry_pairs(args.overrides)
+    if overrides is None:
         sys.exit("--set: expected Section/Entry=value, got %s" % args.overrides)
     if args.scene and not os.path.isfile(args.scene):
         sys.exit("--scene %r: no such file" % args.scene)
