@@ -151,7 +151,7 @@ def entry_pairs(entries):
 
 def parse_variant(text, option):
     """'LABEL|Entry=value|...' -> (LABEL, [(Entry, value), ...]); exits with a
-    message naming option when an entry has no '='."""
+    message naming option when an entry is not Entry=value."""
     label, *entries = text.split("|")
     pairs = entry_pairs(entries)
     if pairs is None:
