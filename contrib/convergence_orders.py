@@ -67,7 +67,8 @@ def value_orders(values, ratio):
 
 
 def difference_orders(differences, ratio):
-    """Order of each pair of successive RMS differences of the surfaces."""
+    """Order of each pair of successive RMS differences (of the surfaces or
+    the particles); nan where one of the two is 0."""
     return [math.log(differences[k] / differences[k + 1]) / math.log(ratio)
             if differences[k] > 0 and differences[k + 1] > 0 else float("nan")
             for k in range(len(differences) - 1)]

@@ -17,12 +17,12 @@ scenes' minimum strain rate (1e-3 1/s) the flow formulation has no order
 in this range of steps (doc/results.md, "Why the granular laws show no
 order").
 Usage: time_step_order.py STEP_PFEM SCENE.prm (in an empty directory)."""
-import math
 import os
 import subprocess
 import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "contrib"))
+import convergence_orders  # noqa: E402
 import mesh_study  # noqa: E402
 
 STEPS = ["4e-4", "2e-4", "1e-4", "5e-5"]
@@ -56,7 +56,7 @@ def orders_of(binary, scene, law):
         distance, matched = mesh_study.particle_difference(fine, coarse, SPACING)
         distances.append(distance)
         print("%s -> %s: %d particles, RMS distance %.3g m" % (coarse, fine, matched, distance))
-    orders = [math.log(a / b) / math.log(2) for a, b in zip(distances, distances[1:])]
+    orders = convergence_orders.difference_orders(distances, 2)
     print("%s: observed orders %s" % (law, ", ".join("%.2f" % p for p in orders)))
     return orders
 
