@@ -126,103 +126,6 @@ namespace PFEM
 
 
     /**
-     * Anderson acceleration of the fixed-point map x -> G(x), where G(x) is
-     * the solution of the system linearised at x (one Picard step). From
-     * the last m pairs (x_j, G(x_j)) it forms the combination of the G(x_j)
-     * whose combined residual G(x) - x is least in the least-squares sense.
-     * Velocity and pressure residuals are weighted by the inverse norms of
-     * the first Picard solution, so that neither dominates by its units.
-     */
-    class AndersonAcceleration
-    {
-    public:
-      AndersonAcceleration(const unsigned int       depth,
-                           const std::vector<bool> &is_velocity_dof)
-        : depth(depth)
-        , is_velocity_dof(is_velocity_dof)
-      {}
-
-      /// The next iterate, from the current one x and its Picard image g.
-      Vector<double>
-      next_iterate(const Vector<double> &x, const Vector<double> &g)
-      {
-        if (weight.size() == 0)
-          set_weights(g);
-
-        Vector<double> residual(g);
-        residual -= x;
-        residual.scale(weight);
-
-        if (previous_residual.size() != 0)
-          {
-            Vector<double> residual_difference(residual);
-            residual_difference -= previous_residual;
-            Vector<double> image_difference(g);
-            image_difference -= previous_image;
-            residual_differences.push_back(std::move(residual_difference));
-            image_differences.push_back(std::move(image_difference));
-            if (residual_differences.size() > depth)
-              {
-                residual_differences.pop_front();
-                image_differences.pop_front();
-              }
-          }
-        previous_residual = residual;
-        previous_image    = g;
-
-        if (residual_differences.empty())
-          return g;
-
-        const Eigen::VectorXd gamma = mixing_coefficients(residual);
-        Vector<double>        mixed(g);
-        for (unsigned int j = 0; j < image_differences.size(); ++j)
-          mixed.add(-gamma[j], image_differences[j]);
-        return mixed;
-      }
-
-    private:
-      void
-      set_weights(const Vector<double> &g)
-      {
-        double velocity_norm = 0., pressure_norm = 0.;
-        for (unsigned int i = 0; i < g.size(); ++i)
-          (is_velocity_dof[i] ? velocity_norm : pressure_norm) += g[i] * g[i];
-        velocity_norm = std::sqrt(velocity_norm);
-        pressure_norm = std::sqrt(pressure_norm);
-        weight.reinit(g.size());
-        for (unsigned int i = 0; i < g.size(); ++i)
-          {
-            const double norm = is_velocity_dof[i] ? velocity_norm : pressure_norm;
-            weight[i]         = norm > 0. ? 1. / norm : 1.;
-          }
-      }
-
-      /// gamma = argmin |residual - sum_j gamma_j residual_differences[j]|.
-      Eigen::VectorXd
-      mixing_coefficients(const Vector<double> &residual) const
-      {
-        const unsigned int n = residual.size();
-        const unsigned int m = residual_differences.size();
-        Eigen::MatrixXd    differences(n, m);
-        for (unsigned int j = 0; j < m; ++j)
-          for (unsigned int i = 0; i < n; ++i)
-            differences(i, j) = residual_differences[j][i];
-        const Eigen::Map<const Eigen::VectorXd> f(residual.begin(), n);
-        return differences.colPivHouseholderQr().solve(f);
-      }
-
-      const unsigned int         depth;
-      const std::vector<bool>   &is_velocity_dof;
-      Vector<double>             weight;
-      Vector<double>             previous_residual;
-      Vector<double>             previous_image;
-      std::deque<Vector<double>> residual_differences;
-      std::deque<Vector<double>> image_differences;
-    };
-
-
-
-    /**
      * The viscous form 2 mu (d(v):d(w) - div v div w / 3) on the velocity
      * DoFs of a cell whose n base functions have gradients G: add(i, j,
      * entry) for each pair of cell DoFs, where u[c * n + a] is the DoF of
@@ -254,6 +157,186 @@ namespace PFEM
           }
     }
   } // namespace
+
+
+
+  /**
+   * Anderson acceleration of the fixed-point map x -> G(x), where G(x) is
+   * the solution of the system linearised at x (one Picard step). From
+   * the last m pairs (x_j, G(x_j)) it forms the combination of the G(x_j)
+   * whose combined residual G(x) - x is least in the least-squares sense.
+   * Velocity and pressure residuals are weighted by the inverse norms of
+   * the first Picard solution, so that neither dominates by its units.
+   */
+  class AndersonAcceleration
+  {
+  public:
+    AndersonAcceleration(const unsigned int       depth,
+                         const std::vector<bool> &is_velocity_dof)
+      : depth(depth)
+      , is_velocity_dof(is_velocity_dof)
+    {}
+
+    /**
+     * A new solve. Pairs of another map are of no use: they are dropped
+     * unless `key` (rho/dt of the step) is that of the solve they came
+     * from. The last iterate is the last solve's, so the first pair of
+     * this solve is formed within it.
+     */
+    void
+    start_solve(const double key)
+    {
+      if (key != pairs_key)
+        forget_pairs();
+      pairs_key = key;
+      forget_last_iterate();
+    }
+
+    void
+    forget_pairs()
+    {
+      residual_differences.clear();
+      image_differences.clear();
+    }
+
+    void
+    forget_last_iterate()
+    {
+      previous_residual.reinit(0);
+      previous_image.reinit(0);
+    }
+
+    bool
+    has_pairs() const
+    {
+      return !residual_differences.empty();
+    }
+
+    /// The pairs, to move them to another mesh.
+    AndersonVertexPairs
+    pairs(const std::vector<types::global_dof_index> &vertex_dofs) const
+    {
+      AndersonVertexPairs result;
+      result.weight_norms        = weight_norms;
+      result.inertia_coefficient = pairs_key;
+      const auto at_vertices     = [&](const Vector<double> &values) {
+        std::vector<double> vertex_values(vertex_dofs.size());
+        for (std::size_t i = 0; i < vertex_dofs.size(); ++i)
+          vertex_values[i] = values[vertex_dofs[i]];
+        return vertex_values;
+      };
+      for (const auto &difference : residual_differences)
+        result.residual_differences.push_back(at_vertices(difference));
+      for (const auto &difference : image_differences)
+        result.image_differences.push_back(at_vertices(difference));
+      return result;
+    }
+
+    /// Pairs from another mesh, replacing these.
+    void
+    set_pairs(const AndersonVertexPairs                  &pairs,
+              const std::vector<types::global_dof_index> &vertex_dofs)
+    {
+      set_weights(pairs.weight_norms);
+      pairs_key = pairs.inertia_coefficient;
+      forget_pairs();
+      forget_last_iterate();
+      const auto on_dofs = [&](const std::vector<double> &vertex_values) {
+        Vector<double> values(is_velocity_dof.size());
+        for (std::size_t i = 0; i < vertex_dofs.size(); ++i)
+          values[vertex_dofs[i]] = vertex_values[i];
+        return values;
+      };
+      for (const auto &difference : pairs.residual_differences)
+        residual_differences.push_back(on_dofs(difference));
+      for (const auto &difference : pairs.image_differences)
+        image_differences.push_back(on_dofs(difference));
+    }
+
+    /// The next iterate, from the current one x and its Picard image g.
+    Vector<double>
+    next_iterate(const Vector<double> &x, const Vector<double> &g)
+    {
+      if (weight.size() == 0)
+        set_weights(g);
+
+      Vector<double> residual(g);
+      residual -= x;
+      residual.scale(weight);
+
+      if (previous_residual.size() != 0)
+        {
+          Vector<double> residual_difference(residual);
+          residual_difference -= previous_residual;
+          Vector<double> image_difference(g);
+          image_difference -= previous_image;
+          residual_differences.push_back(std::move(residual_difference));
+          image_differences.push_back(std::move(image_difference));
+          if (residual_differences.size() > depth)
+            {
+              residual_differences.pop_front();
+              image_differences.pop_front();
+            }
+        }
+      previous_residual = residual;
+      previous_image    = g;
+
+      if (residual_differences.empty())
+        return g;
+
+      const Eigen::VectorXd gamma = mixing_coefficients(residual);
+      Vector<double>        mixed(g);
+      for (unsigned int j = 0; j < image_differences.size(); ++j)
+        mixed.add(-gamma[j], image_differences[j]);
+      return mixed;
+    }
+
+  private:
+    void
+    set_weights(const Vector<double> &g)
+    {
+      double velocity_norm = 0., pressure_norm = 0.;
+      for (unsigned int i = 0; i < g.size(); ++i)
+        (is_velocity_dof[i] ? velocity_norm : pressure_norm) += g[i] * g[i];
+      set_weights({{std::sqrt(velocity_norm), std::sqrt(pressure_norm)}});
+    }
+
+    void
+    set_weights(const std::array<double, 2> &norms)
+    {
+      weight_norms = norms;
+      weight.reinit(is_velocity_dof.size());
+      for (unsigned int i = 0; i < weight.size(); ++i)
+        {
+          const double norm = norms[is_velocity_dof[i] ? 0 : 1];
+          weight[i]         = norm > 0. ? 1. / norm : 1.;
+        }
+    }
+
+    /// gamma = argmin |residual - sum_j gamma_j residual_differences[j]|.
+    Eigen::VectorXd
+    mixing_coefficients(const Vector<double> &residual) const
+    {
+      const unsigned int n = residual.size();
+      const unsigned int m = residual_differences.size();
+      Eigen::MatrixXd    differences(n, m);
+      for (unsigned int j = 0; j < m; ++j)
+        for (unsigned int i = 0; i < n; ++i)
+          differences(i, j) = residual_differences[j][i];
+      const Eigen::Map<const Eigen::VectorXd> f(residual.begin(), n);
+      return differences.colPivHouseholderQr().solve(f);
+    }
+
+    const unsigned int         depth;
+    const std::vector<bool>   &is_velocity_dof;
+    Vector<double>             weight;
+    std::array<double, 2>      weight_norms = {{0., 0.}};
+    double                     pairs_key    = 0.;
+    Vector<double>             previous_residual;
+    Vector<double>             previous_image;
+    std::deque<Vector<double>> residual_differences;
+    std::deque<Vector<double>> image_differences;
+  };
 
 
 
@@ -376,6 +459,7 @@ namespace PFEM
                          const FlowProblem<dim>   &flow_problem)
   {
     set_problem(flow_problem);
+    step_anderson.reset();
     if (eigen)
       eigen->forget_pattern();
 
@@ -2289,16 +2373,23 @@ namespace PFEM
                              std::max(1u, parameters.max_nonlinear_iterations);
     Vector<double> old_values;
     double         previous_change = 0.;
-    std::optional<AndersonAcceleration> anderson;
-    if (parameters.anderson_acceleration)
-      anderson.emplace(parameters.anderson_depth, is_velocity_dof);
+    std::optional<AndersonAcceleration> local_anderson;
+    AndersonAcceleration *anderson = start_anderson(local_anderson);
+    // Pairs from earlier steps act on the first Picard solution; if the
+    // iterate they give changes more than that solution did, the iteration
+    // goes back to it.
+    bool           pairs_carried = anderson && anderson->has_pairs();
+    Vector<double> first_picard_solution;
 
     for (unsigned int k = 1; k <= max_iterations; ++k)
       {
         report.nonlinear_iterations = k;
         report.failure              = assemble_and_solve(k, report);
         if (!report.failure.empty())
-          return report;
+          {
+            step_anderson.reset();
+            return report;
+          }
 
         old_values     = current_values;
         current_values = solution;
@@ -2309,6 +2400,23 @@ namespace PFEM
           {
             report.converged = true;
             return report;
+          }
+        if (pairs_carried && k == 1)
+          first_picard_solution = current_values;
+        if (pairs_carried && k == 2)
+          {
+            pairs_carried = false;
+            if (report.relative_change > previous_change)
+              {
+                anderson->forget_pairs();
+                anderson->forget_last_iterate();
+                current_values      = first_picard_solution;
+                carry_backoff       = std::min(64u, std::max(1u, 2 * carry_backoff));
+                steps_without_pairs = carry_backoff;
+                ++carry_fallbacks;
+                continue;
+              }
+            carry_backoff = 0;
           }
         previous_change = report.relative_change;
         // No extrapolation after the last iteration: no solve would use it.
@@ -2332,7 +2440,77 @@ namespace PFEM
          << " > " << parameters.nonlinear_tolerance << ", RMS velocity "
          << rms_velocity(current_values) << " m/s)";
     report.failure = text.str();
+    step_anderson.reset();
     return report;
+  }
+
+
+
+  template <int dim>
+  AndersonAcceleration *
+  FlowSolver<dim>::start_anderson(std::optional<AndersonAcceleration> &local)
+  {
+    if (!parameters.anderson_acceleration)
+      return nullptr;
+    if (!parameters.anderson_across_steps)
+      return &local.emplace(parameters.anderson_depth, is_velocity_dof);
+    if (!step_anderson)
+      step_anderson =
+        std::make_unique<AndersonAcceleration>(parameters.anderson_depth, is_velocity_dof);
+    step_anderson->start_solve(inertia_coefficient);
+    if (steps_without_pairs > 0)
+      {
+        --steps_without_pairs;
+        step_anderson->forget_pairs();
+      }
+    return step_anderson.get();
+  }
+
+
+
+  template <int dim>
+  std::vector<types::global_dof_index>
+  FlowSolver<dim>::vertex_dofs() const
+  {
+    AssertThrow(velocity_degree(parameters.discretisation) == 1,
+                ExcMessage("vertex_dofs(): P1 velocity only"));
+    constexpr unsigned int               n_components = dim + 1;
+    std::vector<types::global_dof_index> dofs(
+      dof_handler.get_triangulation().n_vertices() * n_components);
+    std::vector<types::global_dof_index> cell_dofs(fe.n_dofs_per_cell());
+    for (const auto &cell : dof_handler.active_cell_iterators())
+      {
+        cell->get_dof_indices(cell_dofs);
+        for (const unsigned int v : cell->vertex_indices())
+          for (unsigned int c = 0; c < n_components; ++c)
+            dofs[cell->vertex_index(v) * n_components + c] =
+              cell_dofs[fe.component_to_system_index(c, v)];
+      }
+    return dofs;
+  }
+
+
+
+  template <int dim>
+  AndersonVertexPairs
+  FlowSolver<dim>::anderson_pairs_at_vertices() const
+  {
+    if (!step_anderson || !step_anderson->has_pairs())
+      return {};
+    return step_anderson->pairs(vertex_dofs());
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::set_anderson_pairs_at_vertices(const AndersonVertexPairs &pairs)
+  {
+    if (!parameters.anderson_across_steps || pairs.empty())
+      return;
+    step_anderson =
+      std::make_unique<AndersonAcceleration>(parameters.anderson_depth, is_velocity_dof);
+    step_anderson->set_pairs(pairs, vertex_dofs());
   }
 
 

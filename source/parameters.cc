@@ -667,6 +667,21 @@ namespace PFEM
                         Patterns::Integer(1, 50),
                         "Number of previous iterates Anderson acceleration "
                         "combines.");
+      prm.declare_entry("Anderson across steps",
+                        "false",
+                        Patterns::Bool(),
+                        "Anderson only: keep the secant pairs of a step's "
+                        "iterations for the next step (over a remesh they "
+                        "follow the particles; an inserted particle starts "
+                        "with none), as long as the time step is the same. "
+                        "They then already act on the first Picard solution "
+                        "of a step. Where they make the next iterate worse "
+                        "(its change exceeds the first one), the step goes "
+                        "back to its first Picard solution and the pairs are "
+                        "left out of the next 1, 2, 4, ... 64 steps. false: "
+                        "each step starts without pairs. On the mesh-study "
+                        "column (fastest converged setting) 35% fewer "
+                        "iterations; see doc/benchmark_notes.md.");
     }
 
 
@@ -985,6 +1000,7 @@ namespace PFEM
       solver.accept_at_iteration_limit = prm.get("At iteration limit") == "accept";
       solver.anderson_acceleration    = prm.get("Nonlinear solver") == "Anderson";
       solver.anderson_depth           = prm.get_integer("Anderson depth");
+      solver.anderson_across_steps    = prm.get_bool("Anderson across steps");
       solver.newton_fraction          = prm.get_double("Newton fraction");
       const std::string linear_solver = prm.get("Linear solver");
       solver.linear_solver = linear_solver == "iterative" ? LinearSolverKind::iterative :
@@ -1148,6 +1164,10 @@ namespace PFEM
               "Flow solver/Newton fraction",
               solver.newton_fraction,
               "must be 0 with Discretisation = Taylor-Hood (the Newton term is P1-P1 only)");
+      if (solver.anderson_across_steps &&
+          (!solver.anderson_acceleration || solver.discretisation != Discretisation::p1p1_pspg))
+        throw InputError("Flow solver/Anderson across steps = true needs Flow solver/Nonlinear "
+                         "solver = Anderson and Discretisation = P1-P1 PSPG");
       if (solver.linear_solver == LinearSolverKind::direct && solver.symmetric_package() &&
           solver.discretisation == Discretisation::p1p1_pspg && solver.pspg_inertia_residual)
         throw InputError("Flow solver/Direct solver package = " +

@@ -40,6 +40,7 @@
 #include <limits>
 #include <map>
 #include <sstream>
+#include <unordered_map>
 
 #include <unistd.h>
 
@@ -223,6 +224,10 @@ namespace PFEM
     void
     update_particle_distribution();
     void
+    keep_anderson_pairs();
+    void
+    pass_anderson_pairs();
+    void
     merge_close_particles(std::vector<bool> &remove);
     void
     insert_at_large_triangles(const std::vector<bool> &remove);
@@ -302,6 +307,10 @@ namespace PFEM
     std::vector<Point<dim>> position_at_remesh;
     double                  time_of_last_remesh = 0.;
     bool                    mesh_is_new = true;
+    /// Anderson across steps: the pairs over a remesh, and the particle id
+    /// of each of their vertices.
+    AndersonVertexPairs       kept_anderson_pairs;
+    std::vector<unsigned int> kept_anderson_pair_ids;
 
     // Remeshing/Free-surface alpha: the ids of the particles of the current
     // mesh that are not exposed (wet wall particles, and material particles
@@ -515,12 +524,16 @@ namespace PFEM
     const FlowProblem<dim> problem = flow_problem(dt, body_force);
     {
       TimerOutput::Scope t(timer, "3a DoF + sparsity setup");
-      if (mesh_is_new)
+      const bool new_mesh = mesh_is_new;
+      if (new_mesh)
         flow_solver.setup(mesh.triangulation, problem);
       else
         flow_solver.reuse_mesh(problem);
       mesh_is_new = false;
       pass_previous_state();
+      if (new_mesh)
+        pass_anderson_pairs();
+      kept_anderson_pairs = {};
     }
 
     const FlowSolveReport report = flow_solver.solve();
@@ -622,6 +635,52 @@ namespace PFEM
           vertex_strain[v] = particles.accumulated_strain[mesh.particle_of_vertex[v]];
         flow_solver.set_accumulated_strain(vertex_strain);
       }
+  }
+
+
+  // Flow solver/Anderson across steps: the last solve's pairs go with the
+  // particles to the next mesh, keyed by particle id (indices change when
+  // particles are inserted or removed).
+  void
+  PFEMProblem::keep_anderson_pairs()
+  {
+    kept_anderson_pairs = flow_solver.anderson_pairs_at_vertices();
+    if (kept_anderson_pairs.empty())
+      return;
+    kept_anderson_pair_ids.resize(mesh.particle_of_vertex.size());
+    for (unsigned int v = 0; v < mesh.particle_of_vertex.size(); ++v)
+      kept_anderson_pair_ids[v] = particles.id[mesh.particle_of_vertex[v]];
+  }
+
+
+  void
+  PFEMProblem::pass_anderson_pairs()
+  {
+    if (kept_anderson_pairs.empty())
+      return;
+    std::unordered_map<unsigned int, unsigned int> old_vertex_of_id;
+    for (unsigned int v = 0; v < kept_anderson_pair_ids.size(); ++v)
+      old_vertex_of_id[kept_anderson_pair_ids[v]] = v;
+    constexpr unsigned int n_components = dim + 1;
+    const unsigned int     n_vertices   = mesh.particle_of_vertex.size();
+    const auto             to_new_mesh  = [&](const std::vector<double> &old_values) {
+      std::vector<double> values(n_vertices * n_components, 0.);
+      for (unsigned int v = 0; v < n_vertices; ++v)
+        {
+          const auto old = old_vertex_of_id.find(particles.id[mesh.particle_of_vertex[v]]);
+          if (old != old_vertex_of_id.end())
+            std::copy_n(&old_values[old->second * n_components],
+                        n_components,
+                        &values[v * n_components]);
+        }
+      return values;
+    };
+    AndersonVertexPairs pairs = kept_anderson_pairs;
+    for (auto &difference : pairs.residual_differences)
+      difference = to_new_mesh(difference);
+    for (auto &difference : pairs.image_differences)
+      difference = to_new_mesh(difference);
+    flow_solver.set_anderson_pairs_at_vertices(pairs);
   }
 
 
@@ -1432,6 +1491,11 @@ namespace PFEM
                    "solver/Direct backward error; it and the mesh's later solves used the "
                    "double-precision factor"
                 << std::endl;
+    if (parameters.solver.anderson_across_steps)
+      std::cout << "note: in " << flow_solver.anderson_carry_fallbacks()
+                << " solves the Anderson pairs of earlier steps made the first iterate worse; "
+                   "they went back to it"
+                << std::endl;
     const bool checks_passed = print_checks(parameters.checks, rows);
 
     rows.emplace_back("wall_time_s", summary_number(wall_time_before + segment_time));
@@ -1683,6 +1747,7 @@ namespace PFEM
   {
     if (remesh_due())
       {
+        keep_anderson_pairs();
         update_particle_distribution();
         remesh(particles.position);
         ++remeshes;

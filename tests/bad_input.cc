@@ -77,6 +77,9 @@ main(int argc, char **argv)
   check_rejected("newton_with_taylor_hood",
                  "subsection Flow solver\n  set Discretisation = Taylor-Hood\n"
                  "  set Newton fraction = 0.5\nend\n");
+  check_rejected("anderson_across_steps_with_picard",
+                 "subsection Flow solver\n  set Nonlinear solver = Picard\n"
+                 "  set Anderson across steps = true\nend\n");
   check_rejected("volume_correction_below_time_step",
                  "subsection Remeshing\n  set Volume correction time = 1e-6\nend\n"
                  "subsection Time stepping\n  set Maximum time step = 1e-4\nend\n");

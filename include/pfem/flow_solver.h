@@ -103,6 +103,30 @@ namespace PFEM
                              const AffineConstraints<double> &constraints);
 
   /**
+   * The secant pairs of Anderson acceleration at the mesh vertices (Flow
+   * solver/Anderson across steps), so that a remesh can carry them with the
+   * particles. Entry v * (dim + 1) + c of each vector is component c (the
+   * velocity's, then the pressure) at vertex v.
+   */
+  struct AndersonVertexPairs
+  {
+    /// Velocity and pressure norms behind the residuals' weights.
+    std::array<double, 2> weight_norms = {{0., 0.}};
+    /// rho/dt of the steps the pairs come from.
+    double                           inertia_coefficient = 0.;
+    std::vector<std::vector<double>> residual_differences;
+    std::vector<std::vector<double>> image_differences;
+
+    bool
+    empty() const
+    {
+      return residual_differences.empty();
+    }
+  };
+
+  class AndersonAcceleration;
+
+  /**
    * Velocity-pressure solver on a simplex mesh. Discretisation: stabilised
    * P1-P1 (PSPG) or Taylor-Hood P2-P1, chosen in the parameters. Picard
    * iteration on the viscosity of the rheology. Trilinos matrix and vectors.
@@ -159,6 +183,24 @@ namespace PFEM
 
     FlowSolveReport
     solve();
+
+    /// Anderson across steps: the pairs the next solve would start from, at
+    /// the vertices (empty if there are none).
+    AndersonVertexPairs
+    anderson_pairs_at_vertices() const;
+
+    /// The same on a new mesh, after setup(): a vertex that had none (a new
+    /// particle) gets zeros.
+    void
+    set_anderson_pairs_at_vertices(const AndersonVertexPairs &pairs);
+
+    /// Anderson across steps: solves whose carried pairs made the first
+    /// iterate worse, so that the iteration went back to the first one.
+    unsigned long
+    anderson_carry_fallbacks() const
+    {
+      return carry_fallbacks;
+    }
 
     /// Velocity and pressure of the solution at every vertex.
     void
@@ -547,6 +589,24 @@ namespace PFEM
     Vector<double> previous_values;
 
     std::vector<bool> is_velocity_dof;
+
+    /// Anderson across steps: the acceleration kept from solve to solve on
+    /// this mesh; after a solve whose pairs did not help, the next
+    /// steps_without_pairs solves start without them (1, 2, 4, ... 64 in a
+    /// row of such solves).
+    std::unique_ptr<AndersonAcceleration> step_anderson;
+    unsigned int                          carry_backoff       = 0;
+    unsigned int                          steps_without_pairs = 0;
+    unsigned long                         carry_fallbacks     = 0;
+
+    /// The acceleration of this solve: the kept one, one of its own in
+    /// `local`, or none (plain Picard).
+    AndersonAcceleration *
+    start_anderson(std::optional<AndersonAcceleration> &local);
+
+    /// Per vertex and component (velocity, then pressure), its P1 DoF.
+    std::vector<types::global_dof_index>
+    vertex_dofs() const;
 
     /// True in the first nonlinear iteration of a solve.
     bool first_iteration = false;

@@ -198,6 +198,7 @@ namespace PFEM
       bool             accept_at_iteration_limit; ///< else the step fails there
       bool             anderson_acceleration; ///< else plain Picard
       unsigned int     anderson_depth;        ///< iterates kept by Anderson
+      bool             anderson_across_steps; ///< pairs kept from step to step
       double           newton_fraction; ///< share of d mu / d eps_dot in the matrix
       LinearSolverKind linear_solver;
       DirectSolverPackage direct_solver_package;
