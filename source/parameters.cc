@@ -679,9 +679,11 @@ namespace PFEM
                         "(its change exceeds the first one), the step goes "
                         "back to its first Picard solution and the pairs are "
                         "left out of the next 1, 2, 4, ... 64 steps. false: "
-                        "each step starts without pairs. On the mesh-study "
-                        "column (fastest converged setting) 35% fewer "
-                        "iterations; see doc/benchmark_notes.md.");
+                        "each step starts without pairs. Measured: 30% fewer "
+                        "iterations on the mesh-study column (fastest "
+                        "converged setting), 16-22% on the calibration "
+                        "cases, but round-off moves Al2O3 test 1's runout "
+                        "over 3.3% instead of 0.6% (doc/results.md).");
     }
 
 
