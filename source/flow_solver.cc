@@ -220,9 +220,10 @@ namespace PFEM
       result.weight_norms        = weight_norms;
       result.inertia_coefficient = pairs_key;
       const auto at_vertices     = [&](const Vector<double> &values) {
-        std::vector<double> vertex_values(vertex_dofs.size());
+        std::vector<double> vertex_values(vertex_dofs.size(), 0.);
         for (std::size_t i = 0; i < vertex_dofs.size(); ++i)
-          vertex_values[i] = values[vertex_dofs[i]];
+          if (vertex_dofs[i] != numbers::invalid_dof_index)
+            vertex_values[i] = values[vertex_dofs[i]];
         return vertex_values;
       };
       for (const auto &difference : residual_differences)
@@ -244,7 +245,8 @@ namespace PFEM
       const auto on_dofs = [&](const std::vector<double> &vertex_values) {
         Vector<double> values(is_velocity_dof.size());
         for (std::size_t i = 0; i < vertex_dofs.size(); ++i)
-          values[vertex_dofs[i]] = vertex_values[i];
+          if (vertex_dofs[i] != numbers::invalid_dof_index)
+            values[vertex_dofs[i]] = vertex_values[i];
         return values;
       };
       for (const auto &difference : pairs.residual_differences)
@@ -2475,8 +2477,9 @@ namespace PFEM
     AssertThrow(velocity_degree(parameters.discretisation) == 1,
                 ExcMessage("vertex_dofs(): P1 velocity only"));
     constexpr unsigned int               n_components = dim + 1;
-    std::vector<types::global_dof_index> dofs(
-      dof_handler.get_triangulation().n_vertices() * n_components);
+    std::vector<types::global_dof_index> dofs(dof_handler.get_triangulation().n_vertices() *
+                                                n_components,
+                                              numbers::invalid_dof_index);
     std::vector<types::global_dof_index> cell_dofs(fe.n_dofs_per_cell());
     for (const auto &cell : dof_handler.active_cell_iterators())
       {

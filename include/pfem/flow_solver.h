@@ -604,7 +604,8 @@ namespace PFEM
     AndersonAcceleration *
     start_anderson(std::optional<AndersonAcceleration> &local);
 
-    /// Per vertex and component (velocity, then pressure), its P1 DoF.
+    /// Per vertex and component (velocity, then pressure), its P1 DoF
+    /// (invalid_dof_index for a vertex in no cell).
     std::vector<types::global_dof_index>
     vertex_dofs() const;
 
