@@ -738,19 +738,16 @@ namespace PFEM
     vertex_velocity.assign(n_vertices, Tensor<1, dim>());
     vertex_pressure.assign(n_vertices, 0.);
 
-    std::vector<types::global_dof_index> dof_indices(fe.n_dofs_per_cell());
-    for (const auto &cell : dof_handler.active_cell_iterators())
+    constexpr unsigned int                     n_components = dim + 1;
+    const std::vector<types::global_dof_index> dofs         = vertex_dofs();
+    for (unsigned int vertex = 0; vertex < n_vertices; ++vertex)
       {
-        cell->get_dof_indices(dof_indices);
-        for (const unsigned int v : cell->vertex_indices())
-          {
-            const unsigned int vertex = cell->vertex_index(v);
-            for (unsigned int c = 0; c < dim; ++c)
-              vertex_velocity[vertex][c] =
-                current_values[dof_indices[fe.component_to_system_index(c, v)]];
-            vertex_pressure[vertex] =
-              current_values[dof_indices[fe.component_to_system_index(dim, v)]];
-          }
+        const types::global_dof_index *vertex_dof = &dofs[vertex * n_components];
+        if (vertex_dof[0] == numbers::invalid_dof_index)
+          continue; // in no cell
+        for (unsigned int c = 0; c < dim; ++c)
+          vertex_velocity[vertex][c] = current_values[vertex_dof[c]];
+        vertex_pressure[vertex] = current_values[vertex_dof[dim]];
       }
   }
 
@@ -2474,8 +2471,6 @@ namespace PFEM
   std::vector<types::global_dof_index>
   FlowSolver<dim>::vertex_dofs() const
   {
-    AssertThrow(velocity_degree(parameters.discretisation) == 1,
-                ExcMessage("vertex_dofs(): P1 velocity only"));
     constexpr unsigned int               n_components = dim + 1;
     std::vector<types::global_dof_index> dofs(dof_handler.get_triangulation().n_vertices() *
                                                 n_components,

@@ -675,7 +675,7 @@ namespace PFEM
         }
       return values;
     };
-    AndersonVertexPairs pairs = kept_anderson_pairs;
+    AndersonVertexPairs pairs = std::move(kept_anderson_pairs);
     for (auto &difference : pairs.residual_differences)
       difference = to_new_mesh(difference);
     for (auto &difference : pairs.image_differences)

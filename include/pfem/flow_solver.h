@@ -604,8 +604,9 @@ namespace PFEM
     AndersonAcceleration *
     start_anderson(std::optional<AndersonAcceleration> &local);
 
-    /// Per vertex and component (velocity, then pressure), its P1 DoF
-    /// (invalid_dof_index for a vertex in no cell).
+    /// Per vertex and component (velocity, then pressure), its vertex DoF
+    /// (invalid_dof_index for a vertex in no cell). Taylor-Hood's edge DoFs
+    /// are not among them.
     std::vector<types::global_dof_index>
     vertex_dofs() const;
 
