@@ -10,7 +10,7 @@ namespace PFEM
 {
   namespace
   {
-    constexpr std::uint32_t checkpoint_version = 8;
+    constexpr std::uint32_t checkpoint_version = 9;
     const std::string       checkpoint_magic   = "pfem-checkpoint";
 
     template <typename T>
@@ -138,6 +138,7 @@ namespace PFEM
       field(state.step_cuts);
       field(state.total_picard);
       field(state.steps_at_iteration_limit);
+      field(state.steps_on_chord);
       field(state.inserted);
       field(state.removed);
       field(state.remeshes);

@@ -2113,11 +2113,7 @@ namespace PFEM
     // or whose solution does not refine to the backward error is replaced
     // by the double-precision one, for the rest of the mesh.
     constexpr DirectSolverPackage double_factor = DirectSolverPackage::supernodal_ldlt;
-    const DirectSolverPackage     package =
-      parameters.direct_solver_package == DirectSolverPackage::supernodal_ldlt_single &&
-          e.single_failed ?
-            double_factor :
-            parameters.direct_solver_package;
+    const DirectSolverPackage     package = factor_package();
     const auto apply_inverse = [&](const Eigen::VectorXd &r) {
       return e.apply_inverse(r, package);
     };
@@ -2151,6 +2147,18 @@ namespace PFEM
         ++e.single_precision_fallbacks;
         return parameters.max_refinement_steps + factorize_and_solve(double_factor);
       }
+  }
+
+
+
+  template <int dim>
+  DirectSolverPackage
+  FlowSolver<dim>::factor_package() const
+  {
+    return parameters.direct_solver_package == DirectSolverPackage::supernodal_ldlt_single &&
+               eigen && eigen->single_failed ?
+             DirectSolverPackage::supernodal_ldlt :
+             parameters.direct_solver_package;
   }
 
 
@@ -2303,8 +2311,59 @@ namespace PFEM
 
 
   template <int dim>
+  Vector<double>
+  FlowSolver<dim>::chord_iterate()
+  {
+    const SystemArrays   arrays  = system_arrays();
+    const Epetra_Vector &scaling = *dof_scaling.trilinos_vector()(0);
+    const int            n       = is_velocity_dof.size();
+    Eigen::VectorXd      scaled_residual(n);
+    for (int row = 0; row < n; ++row)
+      {
+        double residual = arrays.rhs[row];
+        for (int k = arrays.row_start[row]; k < arrays.row_start[row + 1]; ++k)
+          residual -= arrays.value[k] * current_values[arrays.column[k]];
+        scaled_residual[row] = scaling[row] * residual;
+      }
+    const Eigen::VectorXd scaled_update = eigen->apply_inverse(scaled_residual, factor_package());
+    Vector<double>        chord         = current_values;
+    for (int i = 0; i < n; ++i)
+      chord[i] += scaling[i] * scaled_update[i];
+    constraints.distribute(chord);
+    return chord;
+  }
+
+
+
+  // Flow solver/Chord stopping test. A chord step costs about a tenth of a
+  // factorisation and solve on the mesh-study column. It starts at the third
+  // iteration: the factor of the first is that of the viscosity of the last
+  // step, and with Anderson across steps chord steps from it passed the test
+  // up to 20 times the tolerance away from the Picard solution they stood
+  // for; from the third on, within 0.9 times it (3 with pairs across steps;
+  // doc/benchmark_notes.md).
+  template <int dim>
+  bool
+  FlowSolver<dim>::accept_chord_step(const unsigned int k, const double previous_change)
+  {
+    if (!parameters.chord_stopping_test || k < 3 || !eigen || !eigen->factorised)
+      return false;
+    const auto           scope = timer_scope("3c linear solve");
+    const Vector<double> chord = chord_iterate();
+    if (!std::isfinite(chord.l2_norm()) ||
+        !picard_converged(previous_change, relative_velocity_change(current_values, chord)))
+      return false;
+    solution = chord;
+    return true;
+  }
+
+
+
+  template <int dim>
   std::string
-  FlowSolver<dim>::assemble_and_solve(const unsigned int k, FlowSolveReport &report)
+  FlowSolver<dim>::assemble_and_solve(const unsigned int k,
+                                      const double       previous_change,
+                                      FlowSolveReport   &report)
   {
     first_iteration = k == 1;
     try
@@ -2317,6 +2376,9 @@ namespace PFEM
         return failure.what() + std::string(" (Picard iteration ") +
                std::to_string(k) + ")";
       }
+    report.ended_on_chord = accept_chord_step(k, previous_change);
+    if (report.ended_on_chord)
+      return "";
     try
       {
         const auto scope = timer_scope("3c linear solve");
@@ -2383,7 +2445,7 @@ namespace PFEM
     for (unsigned int k = 1; k <= max_iterations; ++k)
       {
         report.nonlinear_iterations = k;
-        report.failure              = assemble_and_solve(k, report);
+        report.failure              = assemble_and_solve(k, previous_change, report);
         if (!report.failure.empty())
           {
             step_anderson.reset();

@@ -736,6 +736,21 @@ namespace PFEM
                         "column: BiCGSTAB often takes 8-20 iterations, and the "
                         "linear solves take four times as long as with a "
                         "factorisation per iteration (doc/benchmark_notes.md).");
+      prm.declare_entry("Chord stopping test",
+                        "false",
+                        Patterns::Bool(),
+                        "LDLT packages only: from the third nonlinear iteration "
+                        "of a step on, before the new matrix is factorised, the "
+                        "factor of the last iteration is applied to the new "
+                        "residual (one chord step). If the change that step "
+                        "gives already passes the stopping test, its iterate is "
+                        "the step's solution and the factorisation, which would "
+                        "only confirm convergence, is skipped. false: every "
+                        "iteration factorises. Measured on the mesh-study "
+                        "column (fastest converged setting, one thread): 5% "
+                        "less wall time, the accepted chord iterates within "
+                        "0.9 times Nonlinear tolerance of the Picard solutions "
+                        "they replace (doc/benchmark_notes.md).");
       prm.declare_entry("Direct backward error",
                         "1e-12",
                         Patterns::Double(0.),
@@ -1011,6 +1026,7 @@ namespace PFEM
       solver.direct_solver_package =
         direct_solver_package_named(prm.get("Direct solver package"));
       solver.reuse_factorisation   = prm.get_bool("Reuse factorisation");
+      solver.chord_stopping_test   = prm.get_bool("Chord stopping test");
       solver.linear_tolerance      = prm.get_double("Linear tolerance");
       solver.linear_reduction      = prm.get_double("Linear reduction");
       solver.direct_backward_error = prm.get_double("Direct backward error");
@@ -1170,6 +1186,11 @@ namespace PFEM
           (!solver.anderson_acceleration || solver.discretisation != Discretisation::p1p1_pspg))
         throw InputError("Flow solver/Anderson across steps = true needs Flow solver/Nonlinear "
                          "solver = Anderson and Discretisation = P1-P1 PSPG");
+      if (solver.chord_stopping_test &&
+          !(solver.linear_solver == LinearSolverKind::direct && solver.symmetric_package()))
+        throw InputError("Flow solver/Chord stopping test = true needs Flow solver/Linear "
+                         "solver = direct and Direct solver package = Supernodal_LDLT, "
+                         "Supernodal_LDLT_single or Eigen_LDLT");
       if (solver.linear_solver == LinearSolverKind::direct && solver.symmetric_package() &&
           solver.discretisation == Discretisation::p1p1_pspg && solver.pspg_inertia_residual)
         throw InputError("Flow solver/Direct solver package = " +

@@ -79,13 +79,18 @@ namespace PFEM
   // wall time, in their order (write_final_summary() checks that it makes
   // exactly these). The hydrostatic pressure error exists when the block
   // fills the tank (still water); the count of steps accepted at the
-  // nonlinear iteration limit when Flow solver/At iteration limit = accept.
+  // nonlinear iteration limit when Flow solver/At iteration limit = accept;
+  // the count of steps that ended on a chord step with Flow solver/Chord
+  // stopping test.
   std::vector<std::string>
-  checkable_summary_values(const bool still_water, const bool accepts_at_limit)
+  checkable_summary_values(const bool                    still_water,
+                           const Parameters::FlowSolver &solver)
   {
     std::vector<std::string> names = {"steps", "final_time_s", "step_cuts", "nonlinear_iterations"};
-    if (accepts_at_limit)
+    if (solver.accept_at_iteration_limit)
       names.emplace_back("steps_at_iteration_limit");
+    if (solver.chord_stopping_test)
+      names.emplace_back("steps_on_chord");
     for (const char *name : {"remeshes",
                              "particles_final",
                              "material_particles_final",
@@ -116,7 +121,7 @@ namespace PFEM
   {
     const std::vector<Parameters::Bound> &checks = parameters.checks;
     const std::vector<std::string>        names =
-      checkable_summary_values(still_water, parameters.solver.accept_at_iteration_limit);
+      checkable_summary_values(still_water, parameters.solver);
     for (const auto &check : checks)
       if (std::find(names.begin(), names.end(), check.name) == names.end())
         {
@@ -334,6 +339,7 @@ namespace PFEM
     unsigned int step_cuts     = 0;
     unsigned int total_picard  = 0;
     unsigned int steps_at_iteration_limit = 0; // At iteration limit = accept
+    unsigned int steps_on_chord = 0; // Chord stopping test
     double       initial_area  = 0.;
     double       last_time_step = 0.; // of the last accepted step
     bool         has_flowed     = false; // some particle reached the rest speed
@@ -1289,6 +1295,7 @@ namespace PFEM
     state.step_cuts         = step_cuts;
     state.total_picard      = total_picard;
     state.steps_at_iteration_limit = steps_at_iteration_limit;
+    state.steps_on_chord    = steps_on_chord;
     state.inserted          = inserted;
     state.removed           = removed;
     state.remeshes          = remeshes;
@@ -1323,6 +1330,7 @@ namespace PFEM
     step_cuts                       = state.step_cuts;
     total_picard                    = state.total_picard;
     steps_at_iteration_limit        = state.steps_at_iteration_limit;
+    steps_on_chord                  = state.steps_on_chord;
     inserted                        = state.inserted;
     removed                         = state.removed;
     remeshes                        = state.remeshes;
@@ -1518,6 +1526,7 @@ namespace PFEM
       {"step_cuts", [&] { return std::to_string(step_cuts); }},
       {"nonlinear_iterations", [&] { return std::to_string(total_picard); }},
       {"steps_at_iteration_limit", [&] { return std::to_string(steps_at_iteration_limit); }},
+      {"steps_on_chord", [&] { return std::to_string(steps_on_chord); }},
       {"remeshes", [&] { return std::to_string(remeshes); }},
       {"particles_final", [&] { return std::to_string(particles.size()); }},
       {"material_particles_final", [&] { return std::to_string(particles.n_material()); }},
@@ -1537,8 +1546,7 @@ namespace PFEM
       {"hydrostatic_pressure_error_rel", [&] { return number(hydrostatic_pressure_error()); }}};
     SummaryRows rows;
     for (const std::string &name :
-         checkable_summary_values(block_fills_tank(parameters.scene, h),
-                                  parameters.solver.accept_at_iteration_limit))
+         checkable_summary_values(block_fills_tank(parameters.scene, h), parameters.solver))
       rows.emplace_back(name, value_of.at(name)());
     return rows;
   }
@@ -1725,6 +1733,7 @@ namespace PFEM
   {
     total_picard += report.nonlinear_iterations;
     steps_at_iteration_limit += report.at_iteration_limit;
+    steps_on_chord += report.ended_on_chord;
     // A step shortened to land on the end or a remesh time is no cut: the
     // next one may grow from the step before it.
     if (!shortened_to_land)

@@ -80,6 +80,9 @@ main(int argc, char **argv)
   check_rejected("anderson_across_steps_with_picard",
                  "subsection Flow solver\n  set Nonlinear solver = Picard\n"
                  "  set Anderson across steps = true\nend\n");
+  check_rejected("chord_stopping_test_with_klu",
+                 "subsection Flow solver\n  set Direct solver package = Amesos_Klu\n"
+                 "  set Chord stopping test = true\nend\n");
   check_rejected("volume_correction_below_time_step",
                  "subsection Remeshing\n  set Volume correction time = 1e-6\nend\n"
                  "subsection Time stepping\n  set Maximum time step = 1e-4\nend\n");

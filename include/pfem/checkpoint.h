@@ -21,6 +21,7 @@ namespace PFEM
     unsigned int step_cuts    = 0;
     unsigned int total_picard = 0;
     unsigned int steps_at_iteration_limit = 0;
+    unsigned int steps_on_chord = 0;
     unsigned int inserted     = 0;
     unsigned int removed      = 0;
     unsigned int remeshes     = 0;

@@ -72,6 +72,8 @@ namespace PFEM
     double       relative_change      = 0.; ///< of the last Picard update
     /// Accepted at Maximum nonlinear iterations without meeting the tolerance.
     bool         at_iteration_limit   = false;
+    /// Flow solver/Chord stopping test: the last iteration was a chord step.
+    bool         ended_on_chord       = false;
     std::string  failure;                  ///< why it did not converge
   };
 
@@ -291,9 +293,27 @@ namespace PFEM
     solve_linear_system();
 
     /// Picard iteration k: assembly and linear solve, their linear
-    /// iterations added to the report. Returns why it failed, or "".
+    /// iterations added to the report; previous_change is the relative
+    /// change of iteration k - 1 (0 for the first). Returns why it failed,
+    /// or "".
     std::string
-    assemble_and_solve(const unsigned int k, FlowSolveReport &report);
+    assemble_and_solve(const unsigned int k, double previous_change, FlowSolveReport &report);
+
+    /// The package of the factor that solve_with_eigen() uses on this mesh.
+    DirectSolverPackage
+    factor_package() const;
+
+    /// Flow solver/Chord stopping test, after the assembly of iteration k:
+    /// whether the chord step from the current iterate passes the stopping
+    /// test; if so, it is the solution.
+    bool
+    accept_chord_step(unsigned int k, double previous_change);
+
+    /// x + D F^-1 D (b - A x) for the current iterate x and the system just
+    /// assembled at it, with F the held LDLT factor of the last solve's
+    /// scaled matrix and D that scaling (equilibrate_system()).
+    Vector<double>
+    chord_iterate();
 
     /// Viscosity (and, if wanted, effective strain rate) at the quadrature
     /// points of the cell cell_values is on, from its local solution values.

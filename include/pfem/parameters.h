@@ -203,6 +203,7 @@ namespace PFEM
       LinearSolverKind linear_solver;
       DirectSolverPackage direct_solver_package;
       bool             reuse_factorisation; ///< LDL^T packages: see parameters.cc
+      bool             chord_stopping_test; ///< LDL^T packages: see parameters.cc
       double           linear_tolerance;
       double           linear_reduction; ///< block AMG: of the warm start's residual
       double           direct_backward_error; ///< LDL^T packages: refined to this
