@@ -2335,7 +2335,7 @@ namespace PFEM
 
 
 
-  // Flow solver/Chord stopping test. A chord step costs about a tenth of a
+  // Flow solver/Chord stopping test. A chord step costs about a seventh of a
   // factorisation and solve on the mesh-study column. It starts at the third
   // iteration: the factor of the first is that of the viscosity of the last
   // step, and with Anderson across steps chord steps from it passed the test
