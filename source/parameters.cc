@@ -747,10 +747,12 @@ namespace PFEM
                         "the step's solution and the factorisation, which would "
                         "only confirm convergence, is skipped. false: every "
                         "iteration factorises. Measured on the mesh-study "
-                        "column (fastest converged setting, one thread): 5% "
-                        "less wall time, the accepted chord iterates within "
-                        "0.9 times Nonlinear tolerance of the Picard solutions "
-                        "they replace (doc/benchmark_notes.md).");
+                        "column (fastest converged setting, one thread): "
+                        "5-13% less wall time, the accepted chord iterates "
+                        "within 0.9 times Nonlinear tolerance of the Picard "
+                        "solutions they replace; on the calibration cases 21% "
+                        "fewer factorisations, Al2O3 test 1 1.4-2.0% shorter "
+                        "(doc/benchmark_notes.md).");
       prm.declare_entry("Direct backward error",
                         "1e-12",
                         Patterns::Double(0.),
