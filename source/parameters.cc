@@ -751,7 +751,7 @@ namespace PFEM
                         "5-13% less wall time, the accepted chord iterates "
                         "within 0.9 times Nonlinear tolerance of the Picard "
                         "solutions they replace; with Anderson across steps "
-                        "no gain measured (80.0 s against 79.1 s); on the "
+                        "78.6-81.5 s against 79.1-84.7 s (three pairs); on the "
                         "calibration cases 21% fewer factorisations, Al2O3 "
                         "test 1 1.4-2.0% shorter (doc/benchmark_notes.md).");
       prm.declare_entry("Direct backward error",
