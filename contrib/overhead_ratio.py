@@ -6,8 +6,8 @@ thread per run, --jobs runs at a time, through contrib/validate_columns.py)
 and tabulates the time of each phase, the total and the overhead ratio:
 the total over the time of the linear solves (target: at most 1.5).
 Usage: contrib/overhead_ratio.py SCENE.prm... [--jobs N] [--build DIR]
-           [--out DIR] [--set Section/Entry=value]... [--table FILE]
-           [--collect-only]
+           [--out DIR] [--preset FILE.prm]... [--set Section/Entry=value]...
+           [--table FILE] [--collect-only]
 """
 import argparse
 import os
@@ -29,19 +29,24 @@ def main():
     parser.add_argument("--build", default=os.path.join(ROOT, "build"))
     parser.add_argument("--out", default=os.path.join(ROOT, "runs", "overhead_ratio"))
     parser.add_argument("--set", action="append", default=[], dest="overrides")
+    parser.add_argument("--preset", action="append", default=[], dest="presets",
+                        help="parameter file read after each scene (before --set)")
     parser.add_argument("--table", default=os.path.join(ROOT, "doc", "overhead_ratio.md"))
     parser.add_argument("--collect-only", action="store_true")
     args = parser.parse_args()
     overrides = ["Output/Timing=true", "Output/VTU interval=0"] + args.overrides
+    presets = [os.path.abspath(p) for p in args.presets]
     rows = validate_columns.run_all(args.scenes, LABEL, overrides, args.jobs, args.build,
-                                    args.out, rerun=False, collect_only=args.collect_only)
+                                    args.out, rerun=False, collect_only=args.collect_only,
+                                    presets=presets)
+    settings = ["`%s`" % os.path.relpath(p, ROOT) for p in presets] + [
+        "`%s`" % o for o in args.overrides]
 
     lines = ["# Overhead ratio of whole column collapses", "",
              "Each scene to its end with its own settings%s, Output/Timing on, one thread per "
              "run, %d runs at a time. Written by `contrib/overhead_ratio.py %s`. Machine: %s."
-             % ("" if not args.overrides else " and " + ", ".join(
-                 "`%s`" % o for o in args.overrides), args.jobs, " ".join(sys.argv[1:]),
-                machine()), "",
+             % ("" if not settings else " and " + ", ".join(settings), args.jobs,
+                " ".join(sys.argv[1:]), machine()), "",
              "Phases in seconds. Overhead ratio: the total over the linear solves (issue 4's "
              "target: at most %g)." % TARGET, "",
              "| scene | a_i | mesh nodes at the end | steps | nonlinear iterations | "

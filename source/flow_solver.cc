@@ -2093,7 +2093,10 @@ namespace PFEM
   FlowSolver<dim>::solve_with_eigen(const bool reuse_factor)
   {
     if (!eigen)
-      eigen = std::make_unique<EigenSolvers>();
+      {
+        eigen = std::make_unique<EigenSolvers>();
+        eigen->supernodal_single.wide_vector_kernels = parameters.wide_vector_kernels;
+      }
     EigenSolvers                     &e    = *eigen;
     // The assembly has found the order of the rows (system_arrays()).
     const typename EigenSolvers::Rows rows =

@@ -765,6 +765,16 @@ namespace PFEM
                         "refinement: 1e-6 skips its refinement (faster solves, "
                         "more step cuts in nearly rigid material; "
                         "doc/benchmark_notes.md).");
+      prm.declare_entry("Wide vector kernels",
+                        "true",
+                        Patterns::Bool(),
+                        "Supernodal_LDLT_single on a processor with AVX2 and "
+                        "FMA: its dense kernels in those instructions (found at "
+                        "run time): factorisations 20-30% faster on the "
+                        "mesh-study column's systems, results that differ from "
+                        "the portable kernels' by round-off "
+                        "(doc/benchmark_notes.md). false: the portable kernels, "
+                        "as on other processors and in the double factor.");
       prm.declare_entry("Maximum refinement steps",
                         "5",
                         Patterns::Integer(0, 100),
@@ -1033,6 +1043,7 @@ namespace PFEM
       solver.linear_tolerance      = prm.get_double("Linear tolerance");
       solver.linear_reduction      = prm.get_double("Linear reduction");
       solver.direct_backward_error = prm.get_double("Direct backward error");
+      solver.wide_vector_kernels   = prm.get_bool("Wide vector kernels");
       solver.max_refinement_steps  = prm.get_integer("Maximum refinement steps");
       solver.max_linear_iterations = prm.get_integer("Maximum linear iterations");
       solver.ilu_fill              = prm.get_integer("ILU fill");

@@ -1,4 +1,5 @@
 #include <pfem/sparse_ldlt.h>
+#include <pfem/wide_kernels.h>
 #include <pfem/worker_pool.h>
 
 #include <Eigen/Dense>
@@ -12,6 +13,7 @@
 #include <functional>
 #include <numeric>
 #include <stdexcept>
+#include <type_traits>
 
 namespace PFEM
 {
@@ -359,20 +361,20 @@ namespace PFEM
     }
 
 
-    /// F22 -= L21 W^T (lower triangle). Column by column (matrix-vector
-    /// products), which takes fewer instructions than Eigen's triangular
-    /// matrix product on most fronts, or as one blocked product (fronts
-    /// with at least blocked_update_rows rows below the pivots).
+    /// F22 -= L21 W^T (lower triangle), L21 the panel's rows below the
+    /// pivots. Column by column (matrix-vector products), which takes fewer
+    /// instructions than Eigen's triangular matrix product on most fronts,
+    /// or as one blocked product (fronts with at least blocked_update_rows
+    /// rows below the pivots).
     template <typename Number>
     void
-    update_front(MatrixMap<Number>       &F,
+    update_front(const MatrixMap<Number> &panel,
+                 MatrixMap<Number>       &F22,
                  const MatrixMap<Number> &W,
-                 const int                ns,
                  const bool               blocked)
     {
-      const int  nu  = F.rows() - ns;
-      const auto L21 = F.bottomLeftCorner(nu, ns);
-      auto       F22 = F.bottomRightCorner(nu, nu);
+      const int  nu  = F22.rows();
+      const auto L21 = panel.bottomRows(nu);
       if (blocked)
         F22.template triangularView<Eigen::Lower>() -= L21 * W.transpose();
       else
@@ -419,6 +421,7 @@ namespace PFEM
       {
         workspace.front.resize(largest_front * largest_front);
         workspace.block.resize(largest_front * largest_front);
+        workspace.coefficients.resize(largest_front);
       }
   }
 
@@ -710,6 +713,21 @@ namespace PFEM
 
 
 
+  // The front of supernode s is m x m, column-major with leading dimension
+  // m, in two parts: its ns pivot columns are the supernode's block of the
+  // factor, where they are factorised in place, and column ns + c of the
+  // rest is at c m in the workspace's front array (rows ns .. m - 1 of it
+  // form F22).
+  template <typename Number>
+  Number *
+  BasicSparseLDLT<Number>::front_column(const int s, const int column, Workspace &workspace)
+  {
+    const int ns = pivot_count(s), m = front_size(s);
+    return column < ns ? factor.data() + factor_start[s] + std::size_t(column) * m :
+                         workspace.front.data() + std::size_t(column - ns) * m;
+  }
+
+
   template <typename Number>
   void
   BasicSparseLDLT<Number>::factorize_supernode(const int     s,
@@ -721,16 +739,22 @@ namespace PFEM
     const int nu = update_size(s);
 
     assemble_front(s, value, workspace);
-    MatrixMap<Number> F(workspace.front.data(), m, m, Eigen::OuterStride<>(m));
+    Number *const     pivots = front_column(s, 0, workspace);
+    Number *const     rest   = workspace.front.data();
+    MatrixMap<Number> panel(pivots, m, ns, Eigen::OuterStride<>(m));
+    MatrixMap<Number> F22(rest + ns, nu, nu, Eigen::OuterStride<>(m));
     MatrixMap<Number> W(workspace.block.data(), nu, ns, Eigen::OuterStride<>(std::max(nu, 1)));
-    factorize_panel(F, W, ns);
-    if (nu > 0)
+    if constexpr (std::is_same_v<Number, float>)
+      if (uses_wide_kernels())
+        WideKernels::factorize_front(pivots, rest, m, ns, W.data(), workspace.coefficients.data());
+    if (!uses_wide_kernels())
       {
-        update_front(F, W, ns, nu >= blocked_update_rows);
-        keep_update(s, workspace);
+        factorize_panel(panel, W, ns);
+        if (nu > 0)
+          update_front(panel, F22, W, nu >= blocked_update_rows);
       }
-    MatrixMap<Number>(factor.data() + factor_start[s], m, ns, Eigen::OuterStride<>(m)) =
-      F.leftCols(ns);
+    if (nu > 0)
+      keep_update(s, workspace);
   }
 
 
@@ -740,18 +764,21 @@ namespace PFEM
   void
   BasicSparseLDLT<Number>::assemble_front(const int s, const double *value, Workspace &workspace)
   {
-    std::vector<Number> &front = workspace.front;
-    const int            first = first_column[s];
-    const int            ns    = pivot_count(s);
-    const int            m     = front_size(s);
-    const int            nu    = update_size(s);
+    const int first = first_column[s];
+    const int ns    = pivot_count(s);
+    const int m     = front_size(s);
+    const int nu    = update_size(s);
 
-    MatrixMap<Number> F(front.data(), m, m, Eigen::OuterStride<>(m));
+    Number *const pivots = front_column(s, 0, workspace);
+    Number *const rest   = workspace.front.data();
     for (int c = 0; c < ns; ++c)
-      F.col(c).tail(m - c).setZero();
-    F.bottomRightCorner(nu, nu).template triangularView<Eigen::Lower>().setZero();
+      std::fill(pivots + std::size_t(c) * m + c, pivots + std::size_t(c + 1) * m, Number(0));
+    for (int c = 0; c < nu; ++c)
+      std::fill(rest + std::size_t(c) * m + ns + c, rest + std::size_t(c + 1) * m, Number(0));
+    // The entries of A are all in the pivot columns (front_index: column
+    // times m plus row).
     for (int e = lower_start[first]; e < lower_start[first + ns]; ++e)
-      front[front_index[e]] += Number(value[lower_source[e]]);
+      pivots[front_index[e]] += Number(value[lower_source[e]]);
     for (int k = children_start[s + 1] - 1; k >= children_start[s]; --k)
       {
         const int     c    = children[k];
@@ -767,7 +794,7 @@ namespace PFEM
         const int *position = position_in_parent.data() + row_start[c + 1] - size;
         for (int a = 0; a < size; ++a)
           {
-            Number *column = front.data() + std::size_t(position[a]) * m;
+            Number *column = front_column(s, position[a], workspace);
             for (int b = a; b < size; ++b)
               column[position[b]] += U[a * size + b];
           }
@@ -797,9 +824,11 @@ namespace PFEM
         U = update_values.data() + value_top;
         value_top += std::size_t(nu) * nu;
       }
-    const MatrixMap<Number> F(workspace.front.data(), m, m, Eigen::OuterStride<>(m));
     for (int a = 0; a < nu; ++a)
-      std::copy(&F(ns + a, ns + a), &F(ns + a, ns + a) + (nu - a), U + a * nu + a);
+      {
+        const Number *column = front_column(s, ns + a, workspace);
+        std::copy(column + ns + a, column + m, U + a * nu + a);
+      }
   }
 
 
@@ -823,9 +852,9 @@ namespace PFEM
         const Eigen::Map<const Matrix> L(factor.data() + factor_start[s], m, ns);
         auto ys = y.segment(first, ns);
         L.topRows(ns).template triangularView<Eigen::UnitLower>().solveInPlace(ys);
-        gathered.noalias() = L.bottomRows(m - ns) * ys;
+        subtract_below_pivots(L, ys, gathered);
         for (int t = ns; t < m; ++t)
-          y[row[t]] -= gathered[t - ns];
+          y[row[t]] += gathered[t - ns];
       }
     // D z = y.
     for (int s = 0; s < n_supernodes; ++s)
@@ -845,11 +874,53 @@ namespace PFEM
         for (int t = ns; t < m; ++t)
           gathered[t - ns] = y[row[t]];
         auto ys = y.segment(first, ns);
-        ys.noalias() -= L.bottomRows(m - ns).transpose() * gathered;
+        subtract_transposed_below_pivots(L, gathered, ys);
         L.topRows(ns).template triangularView<Eigen::UnitLower>().transpose().solveInPlace(ys);
       }
     for (int k = 0; k < n; ++k)
       x[permutation[k]] = y[k];
+  }
+
+
+
+  // gathered = -L21 x, with L21 the rows of a supernode's factor L below
+  // its pivots.
+  template <typename Number>
+  template <typename FactorBlock, typename Segment, typename Vector>
+  void
+  BasicSparseLDLT<Number>::subtract_below_pivots(const FactorBlock &L,
+                                                 const Segment     &x,
+                                                 Vector            &gathered) const
+  {
+    const int m = L.rows(), ns = L.cols();
+    if constexpr (std::is_same_v<Number, float>)
+      if (uses_wide_kernels())
+        {
+          gathered.setZero(m - ns);
+          WideKernels::subtract_columns(gathered.data(), L.data() + ns, m, m - ns, x.data(), ns);
+          return;
+        }
+    gathered.noalias() = -(L.bottomRows(m - ns) * x);
+  }
+
+
+  // x -= L21^T y.
+  template <typename Number>
+  template <typename FactorBlock, typename Vector, typename Segment>
+  void
+  BasicSparseLDLT<Number>::subtract_transposed_below_pivots(const FactorBlock &L,
+                                                            const Vector      &y,
+                                                            Segment          &&x) const
+  {
+    const int m = L.rows(), ns = L.cols();
+    if constexpr (std::is_same_v<Number, float>)
+      if (uses_wide_kernels())
+        {
+          for (int k = 0; k < ns; ++k)
+            x[k] -= WideKernels::dot(L.data() + std::size_t(k) * m + ns, y.data(), m - ns);
+          return;
+        }
+    x.noalias() -= L.bottomRows(m - ns).transpose() * y;
   }
 
 

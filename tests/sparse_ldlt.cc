@@ -10,6 +10,9 @@
 // refinement (refine_solution) must repair a factor made inaccurate by a
 // small pivot, and report the backward error when it may not refine; and
 // it must bring a factor in single precision to double's accuracy. The
+// single factor's wide kernels (AVX2, where the processor has them) must
+// give the portable kernels' solution to float accuracy and report a zero
+// pivot too. The
 // threads come from a WorkerPool, which must run every job once and
 // rethrow the failure of the lowest one.
 
@@ -20,6 +23,7 @@
 #include <map>
 #include <stdexcept>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "tests.h"
@@ -233,6 +237,7 @@ namespace
 
   /// Whether factorize() reports a zero pivot: the matrix is n_blocks
   /// copies of [0 1; 1 0], which has no LDL^T factorisation.
+  template <typename Solver = SparseLDLT>
   bool
   zero_pivot_reported(const int n_blocks, const unsigned int threads)
   {
@@ -243,7 +248,7 @@ namespace
         K[{2 * k, 2 * k}] = K[{2 * k + 1, 2 * k + 1}] = 0.;
       }
     const CompressedRows A = compress(K);
-    SparseLDLT           solver;
+    Solver               solver;
     solver.threads = threads;
     solver.analyze(A.n, A.row_start.data(), A.column.data());
     try
@@ -306,6 +311,29 @@ namespace
                                         refined.steps <= 5)
                     << ", relative error below 1e-10: "
                     << PFEMTests::check(relative_error(x, x_exact) < 1e-10) << std::endl;
+  }
+
+  /// The single factor with the portable kernels and with the wide ones
+  /// (the same kernels where the processor has no AVX2): both accurate
+  /// to float's precision, and within 1e-5 of each other.
+  void
+  check_wide_kernels(const std::string &name, const Entries &K)
+  {
+    const CompressedRows A = compress(K);
+    std::vector<double>  x_exact, x[2];
+    for (const bool wide : {false, true})
+      {
+        SparseLDLTSingle solver;
+        solver.wide_vector_kernels = wide;
+        solver.analyze(A.n, A.row_start.data(), A.column.data());
+        std::tie(x_exact, x[wide]) = solve_known_system(solver, A);
+      }
+    dealii::deallog << name << ", single precision, portable and wide kernels: relative errors "
+                    << "below 1e-4: "
+                    << PFEMTests::check(relative_error(x[0], x_exact) < 1e-4 &&
+                                        relative_error(x[1], x_exact) < 1e-4)
+                    << ", solutions within 1e-5: "
+                    << PFEMTests::check(relative_error(x[1], x[0]) < 1e-5) << std::endl;
   }
 
   void
@@ -391,4 +419,9 @@ main()
 
   check_refinement();
   check_single_precision("grid 20x20 with Dirichlet nodes", saddle_point_matrix(20, 20, 0, true));
+  check_wide_kernels("grid 20x20 with Dirichlet nodes", saddle_point_matrix(20, 20, 0, true));
+  check_wide_kernels("grid 37x23", saddle_point_matrix(37, 23, 0, false));
+  check_wide_kernels("two bodies", saddle_point_matrix(16, 10, 7, true));
+  dealii::deallog << "single precision, zero pivot reported: "
+                  << PFEMTests::check(zero_pivot_reported<SparseLDLTSingle>(50, 1)) << std::endl;
 }

@@ -1,10 +1,13 @@
 #ifndef pfem_sparse_ldlt_h
 #define pfem_sparse_ldlt_h
 
+#include <pfem/wide_kernels.h>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 namespace PFEM
@@ -212,6 +215,12 @@ namespace PFEM
     void
     solve(const double *b, double *x) const;
 
+    /// A float factor on a processor with AVX2 and FMA uses the dense
+    /// kernels of WideKernels (found at run time; 20-30% faster on the
+    /// mesh-study column's systems, and results that differ by round-off).
+    /// false: the portable kernels everywhere, as a double factor does.
+    bool wide_vector_kernels = true;
+
   private:
     std::vector<Number> factor;
 
@@ -220,7 +229,7 @@ namespace PFEM
     // children of the next supernode on top.
     struct Workspace
     {
-      std::vector<Number> front, block, update_values;
+      std::vector<Number> front, block, update_values, coefficients;
       std::size_t         value_top = 0;
     };
     std::vector<Workspace> workspaces;
@@ -235,6 +244,23 @@ namespace PFEM
     assemble_front(int s, const double *value, Workspace &workspace);
     void
     keep_update(int s, Workspace &workspace);
+    Number *
+    front_column(int s, int column, Workspace &workspace);
+
+    bool
+    uses_wide_kernels() const
+    {
+      return std::is_same_v<Number, float> && wide_vector_kernels && WideKernels::available();
+    }
+
+    // The triangular solves' products with the rows of a supernode's
+    // factor below its pivots.
+    template <typename FactorBlock, typename Segment, typename Vector>
+    void
+    subtract_below_pivots(const FactorBlock &L, const Segment &x, Vector &gathered) const;
+    template <typename FactorBlock, typename Vector, typename Segment>
+    void
+    subtract_transposed_below_pivots(const FactorBlock &L, const Vector &y, Segment &&x) const;
   };
 
   /// The factor in double precision: the default.
