@@ -361,20 +361,20 @@ namespace PFEM
     }
 
 
-    /// F22 -= L21 W^T (lower triangle), L21 the panel's rows below the
-    /// pivots. Column by column (matrix-vector products), which takes fewer
-    /// instructions than Eigen's triangular matrix product on most fronts,
-    /// or as one blocked product (fronts with at least blocked_update_rows
-    /// rows below the pivots).
+    /// F22 -= L21 W^T (lower triangle). Column by column (matrix-vector
+    /// products), which takes fewer instructions than Eigen's triangular
+    /// matrix product on most fronts, or as one blocked product (fronts
+    /// with at least blocked_update_rows rows below the pivots).
     template <typename Number>
     void
-    update_front(const MatrixMap<Number> &panel,
-                 MatrixMap<Number>       &F22,
+    update_front(MatrixMap<Number>       &F,
                  const MatrixMap<Number> &W,
+                 const int                ns,
                  const bool               blocked)
     {
-      const int  nu  = F22.rows();
-      const auto L21 = panel.bottomRows(nu);
+      const int  nu  = F.rows() - ns;
+      const auto L21 = F.bottomLeftCorner(nu, ns);
+      auto       F22 = F.bottomRightCorner(nu, nu);
       if (blocked)
         F22.template triangularView<Eigen::Lower>() -= L21 * W.transpose();
       else
@@ -713,21 +713,6 @@ namespace PFEM
 
 
 
-  // The front of supernode s is m x m, column-major with leading dimension
-  // m, in two parts: its ns pivot columns are the supernode's block of the
-  // factor, where they are factorised in place, and column ns + c of the
-  // rest is at c m in the workspace's front array (rows ns .. m - 1 of it
-  // form F22).
-  template <typename Number>
-  Number *
-  BasicSparseLDLT<Number>::front_column(const int s, const int column, Workspace &workspace)
-  {
-    const int ns = pivot_count(s), m = front_size(s);
-    return column < ns ? factor.data() + factor_start[s] + std::size_t(column) * m :
-                         workspace.front.data() + std::size_t(column - ns) * m;
-  }
-
-
   template <typename Number>
   void
   BasicSparseLDLT<Number>::factorize_supernode(const int     s,
@@ -739,22 +724,21 @@ namespace PFEM
     const int nu = update_size(s);
 
     assemble_front(s, value, workspace);
-    Number *const     pivots = front_column(s, 0, workspace);
-    Number *const     rest   = workspace.front.data();
-    MatrixMap<Number> panel(pivots, m, ns, Eigen::OuterStride<>(m));
-    MatrixMap<Number> F22(rest + ns, nu, nu, Eigen::OuterStride<>(m));
+    MatrixMap<Number> F(workspace.front.data(), m, m, Eigen::OuterStride<>(m));
     MatrixMap<Number> W(workspace.block.data(), nu, ns, Eigen::OuterStride<>(std::max(nu, 1)));
     if constexpr (std::is_same_v<Number, float>)
       if (uses_wide_kernels())
-        WideKernels::factorize_front(pivots, rest, m, ns, W.data(), workspace.coefficients.data());
+        WideKernels::factorize_front(F.data(), m, ns, W.data(), workspace.coefficients.data());
     if (!uses_wide_kernels())
       {
-        factorize_panel(panel, W, ns);
+        factorize_panel(F, W, ns);
         if (nu > 0)
-          update_front(panel, F22, W, nu >= blocked_update_rows);
+          update_front(F, W, ns, nu >= blocked_update_rows);
       }
     if (nu > 0)
       keep_update(s, workspace);
+    MatrixMap<Number>(factor.data() + factor_start[s], m, ns, Eigen::OuterStride<>(m)) =
+      F.leftCols(ns);
   }
 
 
@@ -764,21 +748,18 @@ namespace PFEM
   void
   BasicSparseLDLT<Number>::assemble_front(const int s, const double *value, Workspace &workspace)
   {
-    const int first = first_column[s];
-    const int ns    = pivot_count(s);
-    const int m     = front_size(s);
-    const int nu    = update_size(s);
+    std::vector<Number> &front = workspace.front;
+    const int            first = first_column[s];
+    const int            ns    = pivot_count(s);
+    const int            m     = front_size(s);
+    const int            nu    = update_size(s);
 
-    Number *const pivots = front_column(s, 0, workspace);
-    Number *const rest   = workspace.front.data();
+    MatrixMap<Number> F(front.data(), m, m, Eigen::OuterStride<>(m));
     for (int c = 0; c < ns; ++c)
-      std::fill(pivots + std::size_t(c) * m + c, pivots + std::size_t(c + 1) * m, Number(0));
-    for (int c = 0; c < nu; ++c)
-      std::fill(rest + std::size_t(c) * m + ns + c, rest + std::size_t(c + 1) * m, Number(0));
-    // The entries of A are all in the pivot columns (front_index: column
-    // times m plus row).
+      F.col(c).tail(m - c).setZero();
+    F.bottomRightCorner(nu, nu).template triangularView<Eigen::Lower>().setZero();
     for (int e = lower_start[first]; e < lower_start[first + ns]; ++e)
-      pivots[front_index[e]] += Number(value[lower_source[e]]);
+      front[front_index[e]] += Number(value[lower_source[e]]);
     for (int k = children_start[s + 1] - 1; k >= children_start[s]; --k)
       {
         const int     c    = children[k];
@@ -794,7 +775,7 @@ namespace PFEM
         const int *position = position_in_parent.data() + row_start[c + 1] - size;
         for (int a = 0; a < size; ++a)
           {
-            Number *column = front_column(s, position[a], workspace);
+            Number *column = front.data() + std::size_t(position[a]) * m;
             for (int b = a; b < size; ++b)
               column[position[b]] += U[a * size + b];
           }
@@ -824,11 +805,9 @@ namespace PFEM
         U = update_values.data() + value_top;
         value_top += std::size_t(nu) * nu;
       }
+    const MatrixMap<Number> F(workspace.front.data(), m, m, Eigen::OuterStride<>(m));
     for (int a = 0; a < nu; ++a)
-      {
-        const Number *column = front_column(s, ns + a, workspace);
-        std::copy(column + ns + a, column + m, U + a * nu + a);
-      }
+      std::copy(&F(ns + a, ns + a), &F(ns + a, ns + a) + (nu - a), U + a * nu + a);
   }
 
 
@@ -852,9 +831,7 @@ namespace PFEM
         const Eigen::Map<const Matrix> L(factor.data() + factor_start[s], m, ns);
         auto ys = y.segment(first, ns);
         L.topRows(ns).template triangularView<Eigen::UnitLower>().solveInPlace(ys);
-        subtract_below_pivots(L, ys, gathered);
-        for (int t = ns; t < m; ++t)
-          y[row[t]] += gathered[t - ns];
+        subtract_below_pivots(L, ys, row, y, gathered);
       }
     // D z = y.
     for (int s = 0; s < n_supernodes; ++s)
@@ -883,13 +860,15 @@ namespace PFEM
 
 
 
-  // gathered = -L21 x, with L21 the rows of a supernode's factor L below
-  // its pivots.
+  // y[row[t]] -= (L21 x)[t - ns] for the rows t >= ns of a supernode's
+  // factor L (m x ns) below its pivots; `gathered` is work space.
   template <typename Number>
   template <typename FactorBlock, typename Segment, typename Vector>
   void
   BasicSparseLDLT<Number>::subtract_below_pivots(const FactorBlock &L,
                                                  const Segment     &x,
+                                                 const int         *row,
+                                                 Vector            &y,
                                                  Vector            &gathered) const
   {
     const int m = L.rows(), ns = L.cols();
@@ -898,18 +877,22 @@ namespace PFEM
         {
           gathered.setZero(m - ns);
           WideKernels::subtract_columns(gathered.data(), L.data() + ns, m, m - ns, x.data(), ns);
+          for (int t = ns; t < m; ++t)
+            y[row[t]] += gathered[t - ns];
           return;
         }
-    gathered.noalias() = -(L.bottomRows(m - ns) * x);
+    gathered.noalias() = L.bottomRows(m - ns) * x;
+    for (int t = ns; t < m; ++t)
+      y[row[t]] -= gathered[t - ns];
   }
 
 
-  // x -= L21^T y.
+  // x -= L21^T g.
   template <typename Number>
   template <typename FactorBlock, typename Vector, typename Segment>
   void
   BasicSparseLDLT<Number>::subtract_transposed_below_pivots(const FactorBlock &L,
-                                                            const Vector      &y,
+                                                            const Vector      &g,
                                                             Segment          &&x) const
   {
     const int m = L.rows(), ns = L.cols();
@@ -917,10 +900,10 @@ namespace PFEM
       if (uses_wide_kernels())
         {
           for (int k = 0; k < ns; ++k)
-            x[k] -= WideKernels::dot(L.data() + std::size_t(k) * m + ns, y.data(), m - ns);
+            x[k] -= WideKernels::dot(L.data() + std::size_t(k) * m + ns, g.data(), m - ns);
           return;
         }
-    x.noalias() -= L.bottomRows(m - ns).transpose() * y;
+    x.noalias() -= L.bottomRows(m - ns).transpose() * g;
   }
 
 

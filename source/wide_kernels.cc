@@ -207,16 +207,11 @@ namespace PFEM
 
 
     void
-    factorize_front(float    *pivots,
-                    float    *rest,
-                    const int m,
-                    const int ns,
-                    float    *W,
-                    float    *coefficients)
+    factorize_front(float *F, const int m, const int ns, float *W, float *coefficients)
     {
-      factorize_panel_wide(pivots, m, ns, W, coefficients);
+      factorize_panel_wide(F, m, ns, W, coefficients);
       if (m > ns)
-        update_front_wide(rest + ns, pivots + ns, m, W, m - ns, ns);
+        update_front_wide(F + std::size_t(ns) * m + ns, F + ns, m, W, m - ns, ns);
     }
 
 
@@ -242,7 +237,7 @@ namespace PFEM
     }
 
     void
-    factorize_front(float *, float *, int, int, float *, float *)
+    factorize_front(float *, int, int, float *, float *)
     {
       throw std::logic_error("WideKernels called on a processor without them");
     }

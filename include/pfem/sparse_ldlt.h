@@ -244,8 +244,6 @@ namespace PFEM
     assemble_front(int s, const double *value, Workspace &workspace);
     void
     keep_update(int s, Workspace &workspace);
-    Number *
-    front_column(int s, int column, Workspace &workspace);
 
     bool
     uses_wide_kernels() const
@@ -257,10 +255,14 @@ namespace PFEM
     // factor below its pivots.
     template <typename FactorBlock, typename Segment, typename Vector>
     void
-    subtract_below_pivots(const FactorBlock &L, const Segment &x, Vector &gathered) const;
+    subtract_below_pivots(const FactorBlock &L,
+                          const Segment     &x,
+                          const int         *row,
+                          Vector            &y,
+                          Vector            &gathered) const;
     template <typename FactorBlock, typename Vector, typename Segment>
     void
-    subtract_transposed_below_pivots(const FactorBlock &L, const Vector &y, Segment &&x) const;
+    subtract_transposed_below_pivots(const FactorBlock &L, const Vector &g, Segment &&x) const;
   };
 
   /// The factor in double precision: the default.

@@ -18,14 +18,13 @@ namespace PFEM
     bool
     available();
 
-    /// The dense LDL^T of an m x m front in place, as BasicSparseLDLT's
-    /// portable panel and update: its ns pivot columns (`pivots`, m x ns,
-    /// ld m) become L11, D and L21, W = L21 D (nu x ns, ld nu = m - ns),
-    /// and the lower triangle of F22 (rows ns .. m - 1 of `rest`, m x nu,
-    /// ld m) becomes F22 - L21 W^T. `coefficients` holds at least ns
+    /// The dense LDL^T of the first ns columns of the m x m front F (ld =
+    /// m) in place, as BasicSparseLDLT's portable panel and update: L11,
+    /// D and L21, W = L21 D (nu x ns, ld = nu = m - ns) and the lower
+    /// triangle of F22 - L21 W^T. `coefficients` holds at least ns
     /// floats. Throws std::runtime_error on a zero or non-finite pivot.
     void
-    factorize_front(float *pivots, float *rest, int m, int ns, float *W, float *coefficients);
+    factorize_front(float *F, int m, int ns, float *W, float *coefficients);
 
     /// y[0, rows) -= sum over k < K of L(0 .. rows - 1, k) c[k].
     void
