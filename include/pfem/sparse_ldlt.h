@@ -299,29 +299,25 @@ namespace PFEM
                   const double        tolerance,
                   const unsigned int  max_steps)
   {
-    double A_norm = 0., b_norm = 0.;
-    for (int r = 0; r < n; ++r)
-      {
-        double row_sum = 0.;
-        for (int k = row_start[r]; k < row_start[r + 1]; ++k)
-          row_sum += std::abs(value[k]);
-        A_norm = std::max(A_norm, row_sum);
-        b_norm = std::max(b_norm, std::abs(b[r]));
-      }
-
     std::vector<double> residual(n), correction(n);
     Refinement          result;
     for (;; ++result.steps)
       {
-        double residual_norm = 0., x_norm = 0.;
+        // |A| and |b| in the same pass as the residual (the same each step).
+        double residual_norm = 0., x_norm = 0., A_norm = 0., b_norm = 0.;
         for (int r = 0; r < n; ++r)
           {
-            double Ax = 0.;
+            double Ax = 0., row_sum = 0.;
             for (int k = row_start[r]; k < row_start[r + 1]; ++k)
-              Ax += value[k] * x[column[k]];
+              {
+                Ax += value[k] * x[column[k]];
+                row_sum += std::abs(value[k]);
+              }
             residual[r]   = b[r] - Ax;
             residual_norm = std::max(residual_norm, std::abs(residual[r]));
             x_norm        = std::max(x_norm, std::abs(x[r]));
+            A_norm        = std::max(A_norm, row_sum);
+            b_norm        = std::max(b_norm, std::abs(b[r]));
           }
         const double scale    = A_norm * x_norm + b_norm;
         result.backward_error = scale > 0. ? residual_norm / scale : 0.;
