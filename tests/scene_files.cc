@@ -61,7 +61,7 @@ main(int argc, char **argv)
 
   // The speed presets keep the scene's spacing, time step and tolerance and
   // change only how it is solved.
-  for (const std::string preset : {"kept_mesh_float", "two_iterations"})
+  for (const std::string preset : {"kept_mesh_float", "converged_minute", "two_iterations"})
     {
       const Parameters p = read_parameters(
         {scene, PFEM_SOURCE_DIR "/prm/presets/" + preset + ".prm"}, {});
@@ -75,7 +75,11 @@ main(int argc, char **argv)
               << ", error estimate = " << s.nonlinear_error_estimate
               << ", iterations = " << s.max_nonlinear_iterations
               << (s.accept_at_iteration_limit ? " (accepted)" : "")
-              << ", moving fraction at rest = " << p.time.rest_moving_fraction << std::endl;
+              << ", moving fraction at rest = " << p.time.rest_moving_fraction
+              << ", Anderson across steps = " << s.anderson_across_steps
+              << ", chord test = " << s.chord_stopping_test
+              << ", velocity scale = " << s.nonlinear_velocity_scale
+              << " m/s, dt at rest = " << p.time.rest_time_step << " s" << std::endl;
     }
 
   // A lifted door stands one spacing beyond the column: the material is the
