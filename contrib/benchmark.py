@@ -178,7 +178,8 @@ def column_table(binary, workdir, column_steps, full_column, remesh_displacement
     mesh kept until a particle has moved that fraction of h); the whole
     column also with each of rest_time_steps (the maximum time step once the
     deposit is at rest), and, remeshing every step with the first of
-    rest_time_steps, with each of column_variants ("LABEL|Section/Entry=value|...")."""
+    rest_time_steps, with each of column_variants ("LABEL|Section/Entry=value|...";
+    a variant's own remesh displacement or time step at rest takes precedence)."""
     lines = ["", "## Column collapse", "",
              f"Flow formulation, 1.5 mm, one thread; KCl test 1: fastest of {REPEAT} runs, "
              "the mesh-study column: one run. "
@@ -196,12 +197,16 @@ def column_table(binary, workdir, column_steps, full_column, remesh_displacement
                                                   [0.] + rest_time_steps)]
         first_rest = rest_time_steps[0] if rest_time_steps else 0.
         for label, pairs in column_variants:
-            runs.append(("mesh_study_1p5mm", label, prm_entries(pairs), 1, 0., first_rest))
+            entries = dict(pairs)
+            f = float(entries.get("Remeshing/Remesh displacement", 0.))
+            rest = float(entries.get("Time stepping/Maximum time step at rest", first_rest))
+            runs.append(("mesh_study_1p5mm", label, prm_entries(pairs), 1, f, rest))
     for index, (name, label, extra, repeat, f, rest) in enumerate(runs):
         scene = os.path.join(ROOT, "prm", "column_collapse", name + ".prm")
-        more = extra + "subsection Output\n  set VTU interval = 0\nend\n" + \
+        more = "subsection Output\n  set VTU interval = 0\nend\n" + \
             f"subsection Remeshing\n  set Remesh displacement = {f:g}\nend\n" + \
-            f"subsection Time stepping\n  set Maximum time step at rest = {rest:g}\nend\n"
+            f"subsection Time stepping\n  set Maximum time step at rest = {rest:g}\nend\n" + \
+            extra
         outdir = os.path.join(workdir, f"{name}_{index}")
         summary, timing, rss_kb = run_scene(binary, scene, outdir, more, repeat)
         total = float(timing["total"])
