@@ -12,9 +12,8 @@
 // it must bring a factor in single precision to double's accuracy. The
 // single factor's wide kernels (AVX2, where the processor has them) must
 // give the portable kernels' solution to float accuracy and report a zero
-// pivot too. The
-// threads come from a WorkerPool, which must run every job once and
-// rethrow the failure of the lowest one.
+// pivot too. The threads come from a WorkerPool, which must run every job
+// once and rethrow the failure of the lowest one.
 
 #include <pfem/sparse_ldlt.h>
 #include <pfem/worker_pool.h>
