@@ -51,8 +51,19 @@ namespace PFEM
     double
     effective_strain_rate(const Tensor<2, dim> &velocity_gradient)
     {
-      const SymmetricTensor<2, dim> d    = symmetrize(velocity_gradient);
-      const double                  mean = trace(d) / 3.;
+      // d = sym(grad v) in plain numbers (SymmetricTensor's element access
+      // is slow in this hot loop); the same arithmetic as symmetrize().
+      double d[dim][dim];
+      for (unsigned int i = 0; i < dim; ++i)
+        {
+          d[i][i] = velocity_gradient[i][i];
+          for (unsigned int j = i + 1; j < dim; ++j)
+            d[i][j] = d[j][i] = (velocity_gradient[i][j] + velocity_gradient[j][i]) * 0.5;
+        }
+      double trace = d[0][0];
+      for (unsigned int i = 1; i < dim; ++i)
+        trace += d[i][i];
+      const double mean = trace / 3.;
 
       double norm_squared = (3 - dim) * mean * mean;
       for (unsigned int i = 0; i < dim; ++i)
@@ -356,6 +367,9 @@ namespace PFEM
   {
     const unsigned int n = fe.n_dofs_per_cell();
     AssertThrow(n <= max_dofs_per_cell, ExcMessage("raise FlowSolver::max_dofs_per_cell"));
+    AssertThrow(velocity_degree(parameters.discretisation) != 1 ||
+                  quadrature.size() <= max_quadrature_points,
+                ExcMessage("raise FlowSolver::max_quadrature_points"));
     scratch.dof_indices.resize(n);
     scratch.dof_component.resize(n);
     for (unsigned int i = 0; i < n; ++i)
@@ -415,6 +429,13 @@ namespace PFEM
     stabilisation_inertia = transient ? problem.density / tau_time : 0.;
     compressibility_coefficient =
       transient ? 1. / (problem.bulk_modulus * problem.time_step) : 0.;
+    constant_body_force.reset();
+    if (const auto *constant =
+          dynamic_cast<const Functions::ConstantFunction<dim> *>(problem.body_force))
+      {
+        constant_body_force.emplace(dim);
+        constant->vector_value(Point<dim>(), *constant_body_force);
+      }
 
     // A new FEValues: an old one could take a moved cell for the unmoved
     // one it saw last and keep its stale mapping data. P1-P1 cells compute
@@ -467,6 +488,7 @@ namespace PFEM
 
     dof_handler.reinit(triangulation);
     dof_handler.distribute_dofs(fe);
+    linear_cell_dofs_stored = false;
     lagged_stabilisation.assign(triangulation.n_active_cells(), 0.);
     rows_sorted.reset();
     diagonal_positions.clear();
@@ -512,6 +534,7 @@ namespace PFEM
 
     current_values.reinit(dof_handler.n_dofs());
     previous_values.reinit(dof_handler.n_dofs());
+    make_vertex_dof_table();
   }
 
 
@@ -666,28 +689,40 @@ namespace PFEM
                                vertex_pressure[vertex];
     };
 
-    for (const auto &cell : dof_handler.active_cell_iterators())
+    if (velocity_degree(parameters.discretisation) == 1)
       {
-        cell->get_dof_indices(scratch.dof_indices);
-        for (unsigned int i = 0; i < scratch.dof_indices.size(); ++i)
-          {
-            const auto [component, index] = fe.system_to_component_index(i);
-            double value;
-            if (index < cell->n_vertices())
-              value = vertex_value(cell->vertex_index(index), component);
-            else
-              {
-                // Quadratic velocity: one DoF per edge, after the vertices.
-                const auto         edge = cell->line(index - cell->n_vertices());
-                const unsigned int a = edge->vertex_index(0), b = edge->vertex_index(1);
-                Tensor<1, dim>     known;
-                value = (edge_velocity && edge_velocity(a, b, known)) ?
-                          known[component] :
-                          0.5 * (vertex_value(a, component) + vertex_value(b, component));
-              }
-            previous_values[scratch.dof_indices[i]] = value;
-          }
+        // Every DoF sits on a vertex.
+        constexpr unsigned int n_components = dim + 1;
+        const unsigned int     n_vertices   = vertex_velocity.size();
+        for (unsigned int vertex = 0; vertex < n_vertices; ++vertex)
+          for (unsigned int c = 0; c < n_components; ++c)
+            if (vertex_dof_table[vertex * n_components + c] != numbers::invalid_dof_index)
+              previous_values[vertex_dof_table[vertex * n_components + c]] =
+                vertex_value(vertex, c);
       }
+    else
+      for (const auto &cell : dof_handler.active_cell_iterators())
+        {
+          cell->get_dof_indices(scratch.dof_indices);
+          for (unsigned int i = 0; i < scratch.dof_indices.size(); ++i)
+            {
+              const auto [component, index] = fe.system_to_component_index(i);
+              double value;
+              if (index < cell->n_vertices())
+                value = vertex_value(cell->vertex_index(index), component);
+              else
+                {
+                  // Quadratic velocity: one DoF per edge, after the vertices.
+                  const auto         edge = cell->line(index - cell->n_vertices());
+                  const unsigned int a = edge->vertex_index(0), b = edge->vertex_index(1);
+                  Tensor<1, dim>     known;
+                  value = (edge_velocity && edge_velocity(a, b, known)) ?
+                            known[component] :
+                            0.5 * (vertex_value(a, component) + vertex_value(b, component));
+                }
+              previous_values[scratch.dof_indices[i]] = value;
+            }
+        }
 
     current_values    = previous_values;
     previous_solution = previous_values;
@@ -739,7 +774,7 @@ namespace PFEM
     vertex_pressure.assign(n_vertices, 0.);
 
     constexpr unsigned int                     n_components = dim + 1;
-    const std::vector<types::global_dof_index> dofs         = vertex_dofs();
+    const std::vector<types::global_dof_index> &dofs        = vertex_dofs();
     for (unsigned int vertex = 0; vertex < n_vertices; ++vertex)
       {
         const types::global_dof_index *vertex_dof = &dofs[vertex * n_components];
@@ -860,7 +895,11 @@ namespace PFEM
     const unsigned int n_q = quadrature.size();
     const unsigned int n   = scratch.dof_indices.size();
 
-    if (problem.body_force != nullptr)
+    if (constant_body_force)
+      std::fill(scratch.body_force_values.begin(),
+                scratch.body_force_values.end(),
+                *constant_body_force);
+    else if (problem.body_force != nullptr)
       problem.body_force->vector_value_list(points, scratch.body_force_values);
     for (unsigned int q = 0; q < n_q; ++q)
       {
@@ -1049,34 +1088,106 @@ namespace PFEM
   // FEValues computes for this mapping, without its per-cell set-up.
   template <int dim>
   void
-  FlowSolver<dim>::compute_linear_cell_geometry(
-    const typename DoFHandler<dim>::active_cell_iterator &cell,
-    LinearCell                                           &data,
-    double                                               *JxW)
+  FlowSolver<dim>::compute_linear_cell_geometry(const std::vector<Point<dim>> &vertices,
+                                                LinearCell                    &data,
+                                                double                        *JxW)
   {
-    constexpr unsigned int        n = LinearCell::n;
-    std::array<Point<dim>, n>     vertex;
-    Tensor<2, dim>                jacobian;
+    constexpr unsigned int    n = LinearCell::n;
+    std::array<Point<dim>, n> vertex;
+    Tensor<2, dim>            jacobian;
     for (unsigned int a = 0; a < n; ++a)
       {
-        vertex[a] = cell->vertex(a);
+        vertex[a] = vertices[data.vertices[a]];
         jacobian += outer_product(vertex[a], linear_reference_gradients[a]);
       }
     const double         det     = determinant(jacobian);
     const Tensor<2, dim> inverse = invert(jacobian);
     for (unsigned int a = 0; a < n; ++a)
       data.gradient[a] = linear_reference_gradients[a] * inverse;
+    const bool need_points = problem.body_force != nullptr && !constant_body_force;
     for (unsigned int q = 0; q < quadrature.size(); ++q)
       {
         JxW[q] = std::abs(det) * quadrature.weight(q);
-        if (problem.body_force != nullptr)
+        if (need_points)
           {
             scratch.quadrature_points[q] = Point<dim>();
             for (unsigned int a = 0; a < n; ++a)
               scratch.quadrature_points[q] += linear_shape_values(q, a) * vertex[a];
           }
       }
-    data.longest_edge = longest_edge(cell);
+    double longest_squared = 0.;
+    for (unsigned int a = 0; a < n; ++a)
+      for (unsigned int b = a + 1; b < n; ++b)
+        longest_squared = std::max(longest_squared, vertex[a].distance_square(vertex[b]));
+    data.longest_edge = std::sqrt(longest_squared);
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::store_linear_cell_dofs()
+  {
+    constexpr unsigned int n = LinearCell::n;
+    linear_cells.resize(dof_handler.get_triangulation().n_active_cells());
+    for (const auto &cell : dof_handler.active_cell_iterators())
+      {
+        LinearCell &data = linear_cells[cell->active_cell_index()];
+        cell->get_dof_indices(scratch.dof_indices);
+        std::copy(scratch.dof_indices.begin(), scratch.dof_indices.end(), data.dofs.begin());
+        for (unsigned int i = 0; i < n * dim; ++i)
+          data.velocity_dofs[i] = data.dofs[scratch.velocity_dof[i]];
+        for (unsigned int a = 0; a < n; ++a)
+          {
+            data.pressure_dofs[a] = data.dofs[scratch.pressure_dof[a]];
+            data.vertices[a]      = cell->vertex_index(a);
+          }
+        data.has_constrained_dof =
+          std::any_of(data.dofs.begin(), data.dofs.end(), [this](const auto i) {
+            return constraints.is_constrained(i);
+          });
+      }
+    linear_cell_dofs_stored = true;
+  }
+
+
+
+  // evaluate_explicit_terms() on a P1-P1 cell with a constant body force:
+  // the same sums, read from previous_values through the cell's DoFs.
+  template <int dim>
+  void
+  FlowSolver<dim>::evaluate_linear_explicit_terms(const LinearCell &data)
+  {
+    constexpr unsigned int n        = LinearCell::n;
+    const bool             previous = inertia_coefficient != 0. || compressibility_coefficient != 0.;
+    std::array<double, n * dim> velocity;
+    std::array<double, n>       pressure;
+    if (previous)
+      for (unsigned int a = 0; a < n; ++a)
+        {
+          for (unsigned int c = 0; c < dim; ++c)
+            velocity[c * n + a] = previous_values[data.velocity_dofs[c * n + a]];
+          pressure[a] = previous_values[data.pressure_dofs[a]];
+        }
+    for (unsigned int q = 0; q < quadrature.size(); ++q)
+      {
+        Tensor<1, dim> &force = scratch.explicit_force[q];
+        for (unsigned int c = 0; c < dim; ++c)
+          force[c] = (*constant_body_force)[c];
+        scratch.pspg_force[q]        = force;
+        scratch.previous_pressure[q] = 0.;
+        if (!previous)
+          continue;
+        for (unsigned int a = 0; a < n; ++a)
+          {
+            const double phi = linear_shape_values(q, a);
+            for (unsigned int c = 0; c < dim; ++c)
+              force[c] += inertia_coefficient * (velocity[c * n + a] * phi);
+            scratch.previous_pressure[q] += pressure[a] * phi;
+          }
+        if (parameters.pspg_inertia_residual)
+          scratch.pspg_force[q] = force;
+      }
   }
 
 
@@ -1087,30 +1198,31 @@ namespace PFEM
   {
     constexpr unsigned int n   = LinearCell::n;
     const unsigned int     n_q = quadrature.size();
-    linear_cells.resize(dof_handler.get_triangulation().n_active_cells());
-    linear_cell_JxW.resize(linear_cells.size() * n_q);
+    linear_cell_JxW.resize(dof_handler.get_triangulation().n_active_cells() * n_q);
     const auto shape_value = [this](const unsigned int i, const unsigned int q) {
       return linear_shape_values(q, dof_base_function[i]);
     };
 
-    const bool need_previous =
+    // The DoFs, and which are constrained, stay on a kept mesh (reuse_mesh()).
+    if (!linear_cell_dofs_stored)
+      store_linear_cell_dofs();
+    const std::vector<Point<dim>> &vertices = dof_handler.get_triangulation().get_vertices();
+    const bool                     need_previous =
       inertia_coefficient != 0. || compressibility_coefficient != 0.;
-    for (const auto &cell : dof_handler.active_cell_iterators())
+    for (unsigned int index = 0; index < linear_cells.size(); ++index)
       {
-        const unsigned int index = cell->active_cell_index();
-        LinearCell        &data  = linear_cells[index];
-        double            *JxW   = &linear_cell_JxW[index * n_q];
-        compute_linear_cell_geometry(cell, data, JxW);
-        cell->get_dof_indices(scratch.dof_indices);
-        std::copy(scratch.dof_indices.begin(), scratch.dof_indices.end(), data.dofs.begin());
-        data.has_constrained_dof =
-          std::any_of(data.dofs.begin(), data.dofs.end(), [this](const auto i) {
-            return constraints.is_constrained(i);
-          });
-        if (need_previous)
-          for (unsigned int i = 0; i < data.dofs.size(); ++i)
-            scratch.local_previous_solution[i] = previous_values[data.dofs[i]];
-        evaluate_explicit_terms(scratch.quadrature_points, shape_value);
+        LinearCell &data = linear_cells[index];
+        double     *JxW  = &linear_cell_JxW[index * n_q];
+        compute_linear_cell_geometry(vertices, data, JxW);
+        if (constant_body_force)
+          evaluate_linear_explicit_terms(data);
+        else
+          {
+            if (need_previous)
+              for (unsigned int i = 0; i < data.dofs.size(); ++i)
+                scratch.local_previous_solution[i] = previous_values[data.dofs[i]];
+            evaluate_explicit_terms(scratch.quadrature_points, shape_value);
+          }
 
         data.pspg_force_integral = Tensor<1, dim>();
         for (unsigned int a = 0; a < n; ++a)
@@ -1182,66 +1294,75 @@ namespace PFEM
   FlowSolver<dim>::linear_cell_velocity_gradient(const unsigned int    cell_index,
                                                  const Vector<double> &values) const
   {
-    const LinearCell &data = linear_cells[cell_index];
-    Tensor<2, dim>    velocity_gradient;
-    for (unsigned int i = 0; i < data.dofs.size(); ++i)
-      if (scratch.dof_component[i] < dim)
-        velocity_gradient[scratch.dof_component[i]] +=
-          values[data.dofs[i]] * data.gradient[dof_base_function[i]];
+    constexpr unsigned int n    = LinearCell::n;
+    const LinearCell      &data = linear_cells[cell_index];
+    Tensor<2, dim>         velocity_gradient;
+    for (unsigned int a = 0; a < n; ++a)
+      for (unsigned int c = 0; c < dim; ++c)
+        velocity_gradient[c] += values[data.velocity_dofs[c * n + a]] * data.gradient[a];
     return velocity_gradient;
   }
 
 
 
+  // The viscosity at the quadrature points, as evaluate_rheology() would
+  // compute it, with each cell's constant gradients. The velocity gradients
+  // and strain rates come first, in a short loop over all cells, whose
+  // divisions and square roots the processor then overlaps.
   template <int dim>
-  typename FlowSolver<dim>::LinearCellViscosity
-  FlowSolver<dim>::linear_cell_viscosity(const unsigned int cell_index) const
+  void
+  FlowSolver<dim>::compute_linear_cell_viscosities()
   {
-    const LinearCell   &data = linear_cells[cell_index];
-    const unsigned int  n_q  = quadrature.size();
-    const double       *JxW  = &linear_cell_JxW[cell_index * n_q];
-    LinearCellViscosity result;
-
-    // The viscosity at the quadrature points, as evaluate_rheology() would
-    // compute it, with the cell's constant gradients.
-    if (rheology.is_linear())
-      for (unsigned int q = 0; q < n_q; ++q)
+    constexpr unsigned int n       = LinearCell::n;
+    const unsigned int     n_q     = quadrature.size();
+    const unsigned int     n_cells = linear_cells.size();
+    linear_cell_viscosities.assign(n_cells, LinearCellViscosity());
+    if (!rheology.is_linear())
+      for (unsigned int c = 0; c < n_cells; ++c)
         {
-          result.integral += rheology.evaluate(RheologyInput()).viscosity * JxW[q];
-          result.measure += JxW[q];
+          LinearCellViscosity &result = linear_cell_viscosities[c];
+          result.velocity_gradient    = linear_cell_velocity_gradient(c, current_values);
+          result.strain_rate          = effective_strain_rate(result.velocity_gradient);
         }
-    else
+
+    for (unsigned int c = 0; c < n_cells; ++c)
       {
-        // The velocity gradient and strain rate are constant on the cell.
-        std::array<double, LinearCell::n>       nodal_pressure;
-        std::array<unsigned int, LinearCell::n> pressure_function;
-        unsigned int                            n_pressure = 0;
-        for (unsigned int i = 0; i < data.dofs.size(); ++i)
-          if (scratch.dof_component[i] == dim)
+        LinearCellViscosity &result = linear_cell_viscosities[c];
+        const double        *JxW    = &linear_cell_JxW[c * n_q];
+        if (rheology.is_linear())
+          for (unsigned int q = 0; q < n_q; ++q)
             {
-              nodal_pressure[n_pressure]      = current_values[data.dofs[i]];
-              pressure_function[n_pressure++] = dof_base_function[i];
+              result.integral += rheology.evaluate(RheologyInput()).viscosity * JxW[q];
+              result.measure += JxW[q];
             }
-        result.velocity_gradient = linear_cell_velocity_gradient(cell_index, current_values);
-        result.strain_rate       = effective_strain_rate(result.velocity_gradient);
-        RheologyInput input;
-        input.strain_rate = result.strain_rate;
-        if (!cell_accumulated_strain.empty())
-          input.accumulated_strain = cell_accumulated_strain[cell_index];
-        for (unsigned int q = 0; q < n_q; ++q)
+        else
           {
-            input.pressure = 0.;
-            for (unsigned int k = 0; k < n_pressure; ++k)
-              input.pressure += nodal_pressure[k] * linear_shape_values(q, pressure_function[k]);
-            const ViscosityResponse response = rheology.evaluate(input);
-            result.integral += response.viscosity * JxW[q];
-            result.derivative_integral += response.d_viscosity_d_strain_rate * JxW[q];
-            result.measure += JxW[q];
+            RheologyInput input;
+            input.strain_rate = result.strain_rate;
+            if (!cell_accumulated_strain.empty())
+              input.accumulated_strain = cell_accumulated_strain[c];
+            std::array<double, n> nodal_pressure;
+            for (unsigned int a = 0; a < n; ++a)
+              nodal_pressure[a] = current_values[linear_cells[c].pressure_dofs[a]];
+            std::array<double, max_quadrature_points>            pressure;
+            std::array<ViscosityResponse, max_quadrature_points> response;
+            for (unsigned int q = 0; q < n_q; ++q)
+              {
+                pressure[q] = 0.;
+                for (unsigned int a = 0; a < n; ++a)
+                  pressure[q] += nodal_pressure[a] * linear_shape_values(q, a);
+              }
+            rheology.evaluate_at_pressures(input, pressure.data(), n_q, response.data());
+            for (unsigned int q = 0; q < n_q; ++q)
+              {
+                result.integral += response[q].viscosity * JxW[q];
+                result.derivative_integral += response[q].d_viscosity_d_strain_rate * JxW[q];
+                result.measure += JxW[q];
+              }
           }
+        if (!std::isfinite(result.integral))
+          throw NumericalFailure("the rheology gave a non-finite viscosity");
       }
-    if (!std::isfinite(result.integral))
-      throw NumericalFailure("the rheology gave a non-finite viscosity");
-    return result;
   }
 
 
@@ -1307,8 +1428,8 @@ namespace PFEM
   {
     const LinearCell &data = linear_cells[cell_index];
     std::copy(data.dofs.begin(), data.dofs.end(), scratch.dof_indices.begin());
-    const LinearCellViscosity viscosity = linear_cell_viscosity(cell_index);
-    const double              tau       = step_stabilisation_parameter(cell_index,
+    const LinearCellViscosity &viscosity = linear_cell_viscosities[cell_index];
+    const double               tau       = step_stabilisation_parameter(cell_index,
                                                     data.longest_edge,
                                                     viscosity.integral / viscosity.measure);
     scratch.matrix = 0.;
@@ -1352,13 +1473,14 @@ namespace PFEM
     if (first_iteration)
       {
         // Every term but the viscous block, with tau_K of this iterate.
-        cell_viscosity_integral.resize(n_cells);
         for (unsigned int c = 0; c < n_cells; ++c)
-          {
-            cell_viscosity_integral[c] =
-              assemble_linear_cell(c, /*with_viscous_block=*/false).integral;
-            add_cell_to_system(c, linear_cells[c].has_constrained_dof, arrays);
-          }
+          if (linear_cells[c].has_constrained_dof)
+            {
+              assemble_linear_cell(c, /*with_viscous_block=*/false);
+              add_cell_to_system(c, true, arrays);
+            }
+          else
+            add_linear_cell_without_viscous_block(c, arrays);
         fixed_matrix_values.assign(arrays.value, arrays.value + n_entries);
         fixed_rhs_values.assign(arrays.rhs, arrays.rhs + n_dofs);
       }
@@ -1369,18 +1491,45 @@ namespace PFEM
       }
     for (unsigned int c = 0; c < n_cells; ++c)
       {
-        // The first iteration has the integral already, but the Newton term
-        // needs the rest of the cell's viscosity too.
-        std::optional<LinearCellViscosity> viscosity;
-        if (!first_iteration || uses_newton_term())
-          {
-            viscosity                  = linear_cell_viscosity(c);
-            cell_viscosity_integral[c] = viscosity->integral;
-          }
-        add_linear_viscous_block(c, cell_viscosity_integral[c], arrays);
+        add_linear_viscous_block(c, linear_cell_viscosities[c].integral, arrays);
         if (uses_newton_term())
-          add_linear_tangent_block(c, *viscosity, arrays);
+          add_linear_tangent_block(c, linear_cell_viscosities[c], arrays);
       }
+  }
+
+
+
+  // No cell matrix: the entries go straight into the CSR values (the
+  // entries that stay zero, between velocity components, are not added).
+  template <int dim>
+  void
+  FlowSolver<dim>::add_linear_cell_without_viscous_block(const unsigned int  cell_index,
+                                                         const SystemArrays &arrays)
+  {
+    constexpr unsigned int     n         = LinearCell::n;
+    constexpr unsigned int     n_dofs    = n * (dim + 1);
+    const LinearCell          &cell      = linear_cells[cell_index];
+    const LinearCellViscosity &viscosity = linear_cell_viscosities[cell_index];
+    const double               tau       = step_stabilisation_parameter(cell_index,
+                                                    cell.longest_edge,
+                                                    viscosity.integral / viscosity.measure);
+    int *position = &cell_entry_positions[std::size_t(cell_index) * n_dofs * n_dofs];
+    if (position[0] == unset_position)
+      {
+        std::copy(cell.dofs.begin(), cell.dofs.end(), scratch.dof_indices.begin());
+        find_cell_entry_positions(nullptr, arrays, position);
+      }
+
+    double *value = arrays.value;
+    double *rhs   = arrays.rhs;
+    for_each_linear_element_entry(
+      cell,
+      tau,
+      tau * viscosity.measure,
+      [position, value](const unsigned int i, const unsigned int j, const double entry) {
+        value[position[i * n_dofs + j]] += entry;
+      },
+      [&cell, rhs](const unsigned int i, const double entry) { rhs[cell.dofs[i]] += entry; });
   }
 
 
@@ -1421,33 +1570,27 @@ namespace PFEM
 
 
 
+  // Each entry is the value that add_gradient_terms() and the element
+  // terms used to accumulate into the zeroed cell matrix, so both sinks
+  // below give the same sums to the bit.
   template <int dim>
+  template <typename AddEntry, typename AddRhs>
   void
-  FlowSolver<dim>::add_linear_element_terms(const LinearCell &cell,
-                                            const double      viscosity_integral,
-                                            const double      measure,
-                                            const double      tau)
+  FlowSolver<dim>::for_each_linear_element_entry(const LinearCell &cell,
+                                                 const double      tau,
+                                                 const double      pspg_weight,
+                                                 AddEntry        &&add,
+                                                 AddRhs          &&add_rhs) const
   {
     // Velocity and pressure share the base element.
-    constexpr unsigned int n = LinearCell::n;
-    AssertDimension(scratch.velocity_phi.size(), n);
-    const auto &mass                     = cell.mass;
-    const auto &mean                     = cell.mean;
-    const auto &previous_pressure_moment = cell.previous_pressure_moment;
-    const auto &force_moment             = cell.force_moment;
-    const auto &pspg_force_integral      = cell.pspg_force_integral;
-    for (unsigned int a = 0; a < n; ++a)
-      scratch.velocity_grad[a] = scratch.pressure_grad[a] = cell.gradient[a];
-    add_gradient_terms(viscosity_integral, tau * measure);
-
-    FullMatrix<double> &matrix          = scratch.matrix;
-    Vector<double>     &rhs             = scratch.rhs;
-    const auto         &u               = scratch.velocity_dof;
-    const auto         &p               = scratch.pressure_dof;
-    const auto         &G               = scratch.velocity_grad;
-    const double        inertia         = inertia_coefficient;
-    const double        pspg_inertia    = pspg_inertia_coefficient();
-    const double        compressibility = compressibility_coefficient;
+    constexpr unsigned int n               = LinearCell::n;
+    const auto            &u               = scratch.velocity_dof;
+    const auto            &p               = scratch.pressure_dof;
+    const auto            &G               = cell.gradient;
+    const auto            &mean            = cell.mean;
+    const double           inertia         = inertia_coefficient;
+    const double           pspg_inertia    = pspg_inertia_coefficient();
+    const double           compressibility = compressibility_coefficient;
     for (unsigned int a = 0; a < n; ++a)
       {
         for (unsigned int b = 0; b < n; ++b)
@@ -1455,19 +1598,47 @@ namespace PFEM
             for (unsigned int c = 0; c < dim; ++c)
               {
                 // rho/dt v.w; -p div w; -q div v - tau rho/dt v.grad q
-                matrix(u[c * n + a], u[c * n + b]) += inertia * mass[a][b];
-                matrix(u[c * n + a], p[b]) -= mean[b] * G[a][c];
-                matrix(p[b], u[c * n + a]) -=
-                  mean[b] * G[a][c] + tau * pspg_inertia * mean[a] * G[b][c];
+                add(u[c * n + a], u[c * n + b], 0. + inertia * cell.mass[a][b]);
+                add(u[c * n + a], p[b], 0. - mean[b] * G[a][c]);
+                add(p[b],
+                    u[c * n + a],
+                    0. - (mean[b] * G[a][c] + tau * pspg_inertia * mean[a] * G[b][c]));
               }
-            matrix(p[a], p[b]) -= compressibility * mass[a][b];
+            // -tau grad p . grad q - 1/(K dt) p q
+            const double pspg = pspg_weight != 0. ? 0. - pspg_weight * (G[a] * G[b]) : 0.;
+            add(p[a], p[b], pspg - compressibility * cell.mass[a][b]);
           }
         for (unsigned int c = 0; c < dim; ++c)
-          rhs(u[c * n + a]) += force_moment[a][c];
-        rhs(p[a]) -= compressibility * previous_pressure_moment[a] +
-                     tau * (pspg_force_integral * G[a]) +
-                     cell.volume_source * mean[a];
+          add_rhs(u[c * n + a], 0. + cell.force_moment[a][c]);
+        add_rhs(p[a],
+                0. - (compressibility * cell.previous_pressure_moment[a] +
+                      tau * (cell.pspg_force_integral * G[a]) + cell.volume_source * mean[a]));
       }
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::add_linear_element_terms(const LinearCell &cell,
+                                            const double      viscosity_integral,
+                                            const double      measure,
+                                            const double      tau)
+  {
+    AssertDimension(scratch.velocity_phi.size(), LinearCell::n);
+    for (unsigned int a = 0; a < LinearCell::n; ++a)
+      scratch.velocity_grad[a] = scratch.pressure_grad[a] = cell.gradient[a];
+    add_gradient_terms(viscosity_integral, 0.);
+    FullMatrix<double> &matrix = scratch.matrix;
+    Vector<double>     &rhs    = scratch.rhs;
+    for_each_linear_element_entry(
+      cell,
+      tau,
+      tau * measure,
+      [&matrix](const unsigned int i, const unsigned int j, const double entry) {
+        matrix(i, j) += entry;
+      },
+      [&rhs](const unsigned int i, const double value) { rhs(i) += value; });
   }
 
 
@@ -1488,6 +1659,7 @@ namespace PFEM
       {
         if (first_iteration)
           compute_linear_cells();
+        compute_linear_cell_viscosities();
         if (reassembles_viscous_part_only())
           assemble_linear_system_by_parts(arrays);
         else
@@ -2533,23 +2705,30 @@ namespace PFEM
 
 
   template <int dim>
-  std::vector<types::global_dof_index>
+  const std::vector<types::global_dof_index> &
   FlowSolver<dim>::vertex_dofs() const
   {
-    constexpr unsigned int               n_components = dim + 1;
-    std::vector<types::global_dof_index> dofs(dof_handler.get_triangulation().n_vertices() *
-                                                n_components,
-                                              numbers::invalid_dof_index);
+    return vertex_dof_table;
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::make_vertex_dof_table()
+  {
+    constexpr unsigned int n_components = dim + 1;
+    vertex_dof_table.assign(dof_handler.get_triangulation().n_vertices() * n_components,
+                            numbers::invalid_dof_index);
     std::vector<types::global_dof_index> cell_dofs(fe.n_dofs_per_cell());
     for (const auto &cell : dof_handler.active_cell_iterators())
       {
         cell->get_dof_indices(cell_dofs);
         for (const unsigned int v : cell->vertex_indices())
           for (unsigned int c = 0; c < n_components; ++c)
-            dofs[cell->vertex_index(v) * n_components + c] =
+            vertex_dof_table[cell->vertex_index(v) * n_components + c] =
               cell_dofs[fe.component_to_system_index(c, v)];
       }
-    return dofs;
   }
 
 

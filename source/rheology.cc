@@ -13,6 +13,22 @@ namespace PFEM
 
 
 
+  void
+  Rheology::evaluate_at_pressures(const RheologyInput &input,
+                                  const double        *pressures,
+                                  const unsigned int   n_points,
+                                  ViscosityResponse   *responses) const
+  {
+    RheologyInput point = input;
+    for (unsigned int q = 0; q < n_points; ++q)
+      {
+        point.pressure = pressures[q];
+        responses[q]   = evaluate(point);
+      }
+  }
+
+
+
   ViscosityResponse
   NewtonianRheology::evaluate(const RheologyInput &) const
   {
@@ -34,12 +50,38 @@ namespace PFEM
   ViscosityResponse
   ViscoplasticRheology::evaluate(const RheologyInput &input) const
   {
-    const double   rate = std::max(input.strain_rate, 0.);
-    const Strength y    = strength(input);
-    const double   mu_v = viscous_part();
+    const double rate = std::max(input.strain_rate, 0.);
+    double       g = 0., dg = 0.;
+    inverse_rate_factor(rate, g, dg);
+    return response(rate, viscous_part(), strength(input), g, dg);
+  }
 
-    // mu = mu_v + Y g(eps_dot): g = 1/(3 eps_dot), regularised.
-    double g = 0., dg = 0.;
+
+
+  void
+  ViscoplasticRheology::evaluate_at_pressures(const RheologyInput &input,
+                                              const double        *pressures,
+                                              const unsigned int   n_points,
+                                              ViscosityResponse   *responses) const
+  {
+    const double rate = std::max(input.strain_rate, 0.);
+    const double mu_v = viscous_part();
+    double       g = 0., dg = 0.;
+    inverse_rate_factor(rate, g, dg);
+    RheologyInput point = input;
+    for (unsigned int q = 0; q < n_points; ++q)
+      {
+        point.pressure = pressures[q];
+        responses[q]   = response(rate, mu_v, strength(point), g, dg);
+      }
+  }
+
+
+
+  // mu = mu_v + Y g(eps_dot): g = 1/(3 eps_dot), regularised.
+  void
+  ViscoplasticRheology::inverse_rate_factor(const double rate, double &g, double &dg) const
+  {
     switch (regularisation.type)
       {
         case Regularisation::Type::minimum_strain_rate:
@@ -66,21 +108,35 @@ namespace PFEM
             break;
           }
         case Regularisation::Type::viscosity_cap:
-          {
-            const double cap = regularisation.max_viscosity;
-            if (rate == 0. || mu_v + y.value / (3. * rate) >= cap)
-              return {cap, 0., 0.};
-            g  = 1. / (3. * rate);
-            dg = -1. / (3. * rate * rate);
-            break;
-          }
+          if (rate > 0.)
+            {
+              g  = 1. / (3. * rate);
+              dg = -1. / (3. * rate * rate);
+            }
+          break;
       }
+  }
 
-    ViscosityResponse response;
-    response.viscosity                 = mu_v + y.value * g;
-    response.d_viscosity_d_strain_rate = y.d_d_strain_rate * g + y.value * dg;
-    response.d_viscosity_d_pressure    = y.d_d_pressure * g;
-    return response;
+
+
+  ViscosityResponse
+  ViscoplasticRheology::response(const double    rate,
+                                 const double    mu_v,
+                                 const Strength &y,
+                                 const double    g,
+                                 const double    dg) const
+  {
+    if (regularisation.type == Regularisation::Type::viscosity_cap)
+      {
+        const double cap = regularisation.max_viscosity;
+        if (rate == 0. || mu_v + y.value / (3. * rate) >= cap)
+          return {cap, 0., 0.};
+      }
+    ViscosityResponse result;
+    result.viscosity                 = mu_v + y.value * g;
+    result.d_viscosity_d_strain_rate = y.d_d_strain_rate * g + y.value * dg;
+    result.d_viscosity_d_pressure    = y.d_d_pressure * g;
+    return result;
   }
 
 

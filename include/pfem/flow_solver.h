@@ -380,6 +380,11 @@ namespace PFEM
     {
       static constexpr unsigned int n = dim + 1; ///< vertices
       std::array<types::global_dof_index, n *(dim + 1)> dofs;
+      /// The global DoFs of velocity component c at vertex a, [c * n + a],
+      /// and of the pressure at vertex a.
+      std::array<types::global_dof_index, n * dim> velocity_dofs;
+      std::array<types::global_dof_index, n>       pressure_dofs;
+      std::array<unsigned int, n>                  vertices; ///< triangulation indices
       bool                                            has_constrained_dof;
       double                                          longest_edge;
       std::array<Tensor<1, dim>, n>                   gradient;
@@ -405,9 +410,18 @@ namespace PFEM
     /// data.longest_edge, JxW[q] and, with a body force,
     /// scratch.quadrature_points.
     void
-    compute_linear_cell_geometry(const typename DoFHandler<dim>::active_cell_iterator &cell,
-                                 LinearCell                                           &data,
-                                 double                                               *JxW);
+    compute_linear_cell_geometry(const std::vector<Point<dim>> &vertices,
+                                 LinearCell                    &data,
+                                 double                        *JxW);
+
+    /// evaluate_explicit_terms() for a P1-P1 cell and a constant body force.
+    void
+    evaluate_linear_explicit_terms(const LinearCell &data);
+
+    /// The DoFs and vertices of every P1-P1 cell in linear_cells; they stay
+    /// valid until the next setup().
+    void
+    store_linear_cell_dofs();
 
     /// The P1-P1 cell matrix and right-hand side from linear_cells and the
     /// iterate: no FEValues, no DoF lookup. Without the viscous block if
@@ -428,8 +442,9 @@ namespace PFEM
       double         strain_rate = 0.;
     };
 
-    LinearCellViscosity
-    linear_cell_viscosity(const unsigned int cell_index) const;
+    /// linear_cell_viscosities at the iterate.
+    void
+    compute_linear_cell_viscosities();
 
     /// The constant velocity gradient of P1-P1 cell cell_index in `values`.
     Tensor<2, dim>
@@ -444,6 +459,17 @@ namespace PFEM
     /// > 0, P1-P1 and a nonlinear law).
     bool
     uses_newton_term() const;
+
+    /// The terms of a P1-P1 cell but the viscous block, entry by entry:
+    /// add(i, j, entry) and add_rhs(i, value) for cell DoFs i, j, with the
+    /// PSPG weight tau |K|.
+    template <typename AddEntry, typename AddRhs>
+    void
+    for_each_linear_element_entry(const LinearCell &cell,
+                                  const double      tau,
+                                  const double      pspg_weight,
+                                  AddEntry        &&add,
+                                  AddRhs          &&add_rhs) const;
 
     /// All terms of a P1-P1 cell, from integrated weights.
     void
@@ -501,6 +527,14 @@ namespace PFEM
     void
     assemble_linear_system_by_parts(const SystemArrays &arrays);
 
+    /// assemble_linear_cell(cell_index, false) and add_cell_to_system() in
+    /// one pass, for a cell without constrained DoFs: the same values,
+    /// added straight into the CSR arrays.
+    void
+    add_linear_cell_without_viscous_block(const unsigned int  cell_index,
+                                          const SystemArrays &arrays);
+
+
     /// Add 2 mu_K times the viscous block of P1-P1 cell cell_index.
     void
     add_linear_viscous_block(const unsigned int  cell_index,
@@ -535,6 +569,8 @@ namespace PFEM
     static constexpr int absent_position = -2;
     /// Local scratch size of add_cell_to_system() (Taylor-Hood in 3D: 34).
     static constexpr unsigned int max_dofs_per_cell = 40;
+    /// Quadrature points of a P1-P1 cell (3 in 2d, 4 in 3d).
+    static constexpr unsigned int max_quadrature_points = 8;
 
     /// True if every constrained DoF has a value only (no entries).
     bool
@@ -627,8 +663,14 @@ namespace PFEM
     /// Per vertex and component (velocity, then pressure), its vertex DoF
     /// (invalid_dof_index for a vertex in no cell). Taylor-Hood's edge DoFs
     /// are not among them.
-    std::vector<types::global_dof_index>
+    const std::vector<types::global_dof_index> &
     vertex_dofs() const;
+
+    /// Fill vertex_dof_table, vertex_dofs()' table (setup(), after the DoFs
+    /// are numbered).
+    void
+    make_vertex_dof_table();
+    std::vector<types::global_dof_index> vertex_dof_table;
 
     /// True in the first nonlinear iteration of a solve.
     bool first_iteration = false;
@@ -637,11 +679,12 @@ namespace PFEM
     std::vector<double> lagged_stabilisation;
 
     /// assemble_linear_system_by_parts(): the system without its viscous
-    /// block (CSR values, right-hand side) and each cell's viscosity
-    /// integral.
+    /// block (CSR values, right-hand side).
     std::vector<double> fixed_matrix_values;
     std::vector<double> fixed_rhs_values;
-    std::vector<double> cell_viscosity_integral;
+
+    /// Each P1-P1 cell's viscosity at the iterate being assembled.
+    std::vector<LinearCellViscosity> linear_cell_viscosities;
 
     /// Mean accumulated strain of each cell's vertices (empty: zero).
     std::vector<double> cell_accumulated_strain;
@@ -661,6 +704,9 @@ namespace PFEM
 
     /// P1-P1 only: per cell, and JxW at [cell * n_q + q].
     std::vector<LinearCell> linear_cells;
+    bool                    linear_cell_dofs_stored = false;
+    /// The body force's value if it is a Functions::ConstantFunction.
+    std::optional<Vector<double>> constant_body_force;
     std::vector<double>     linear_cell_JxW;
     /// Base function of each cell DoF; the P1 base functions' values at the
     /// quadrature points, [q][a] (the same on every affine cell), and

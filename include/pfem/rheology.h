@@ -34,8 +34,9 @@ namespace PFEM
   /**
    * Interface of a constitutive law in the "flow formulation": the material
    * is a (generally non-Newtonian) fluid with apparent viscosity mu. A new law
-   * derives from this class and is registered in create_rheology(); the flow
-   * solver only ever calls evaluate().
+   * derives from this class and is registered in create_rheology(); it
+   * needs evaluate() only (evaluate_at_pressures() loops over it unless a
+   * law has a faster way).
    */
   class Rheology
   {
@@ -44,6 +45,15 @@ namespace PFEM
 
     virtual ViscosityResponse
     evaluate(const RheologyInput &input) const = 0;
+
+    /// evaluate() at n_points pressures with the strain rate and state of
+    /// `input` (its pressure is ignored): the quadrature points of a cell
+    /// whose strain rate is constant, as on P1 cells.
+    virtual void
+    evaluate_at_pressures(const RheologyInput &input,
+                          const double        *pressures,
+                          const unsigned int   n_points,
+                          ViscosityResponse   *responses) const;
 
     /// True if mu depends on neither strain rate nor pressure (one solve).
     virtual bool
@@ -132,6 +142,13 @@ namespace PFEM
     ViscosityResponse
     evaluate(const RheologyInput &input) const override;
 
+    /// The regularisation's factor of 1/(3 eps_dot) once for all points.
+    void
+    evaluate_at_pressures(const RheologyInput &input,
+                          const double        *pressures,
+                          const unsigned int   n_points,
+                          ViscosityResponse   *responses) const override;
+
   protected:
     struct Strength
     {
@@ -152,6 +169,15 @@ namespace PFEM
 
   private:
     const Regularisation regularisation;
+
+    /// g(eps_dot) in mu = mu_v + Y g and its derivative, for the
+    /// regularisations that do not depend on Y (not the viscosity cap).
+    void
+    inverse_rate_factor(const double rate, double &g, double &dg) const;
+
+    /// mu_v + Y g and its derivatives, or the cap where mu exceeds it.
+    ViscosityResponse
+    response(const double rate, const double mu_v, const Strength &y, double g, double dg) const;
   };
 
   /// Drucker-Prager flow formulation: Y = b2 + b1 max(p, 0).
