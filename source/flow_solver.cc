@@ -327,17 +327,19 @@ namespace PFEM
     }
 
     /// gamma = argmin |residual - sum_j gamma_j residual_differences[j]|.
+    /// The matrix and the QR's workspace are kept: no allocation per call.
     Eigen::VectorXd
-    mixing_coefficients(const Vector<double> &residual) const
+    mixing_coefficients(const Vector<double> &residual)
     {
       const unsigned int n = residual.size();
       const unsigned int m = residual_differences.size();
-      Eigen::MatrixXd    differences(n, m);
+      differences.resize(n, m);
       for (unsigned int j = 0; j < m; ++j)
-        for (unsigned int i = 0; i < n; ++i)
-          differences(i, j) = residual_differences[j][i];
+        std::copy(residual_differences[j].begin(),
+                  residual_differences[j].end(),
+                  differences.col(j).data());
       const Eigen::Map<const Eigen::VectorXd> f(residual.begin(), n);
-      return differences.colPivHouseholderQr().solve(f);
+      return least_squares.compute(differences).solve(f);
     }
 
     const unsigned int         depth;
@@ -349,6 +351,8 @@ namespace PFEM
     Vector<double>             previous_image;
     std::deque<Vector<double>> residual_differences;
     std::deque<Vector<double>> image_differences;
+    Eigen::MatrixXd                            differences;
+    Eigen::ColPivHouseholderQR<Eigen::MatrixXd> least_squares;
   };
 
 
@@ -1904,20 +1908,29 @@ namespace PFEM
                 diagonal_positions[row] = entry ? entry - arrays.column : absent_position;
               }
           }
-        std::vector<double> diagonal(n, 0.);
+        // |A_ii| of each row, and of the velocity rows only (0 on pressure
+        // rows) for the Schur complement's B diag(A)^-1 B^T.
+        std::vector<double> &diagonal          = equilibration_workspace[0];
+        std::vector<double> &velocity_diagonal = equilibration_workspace[1];
+        diagonal.assign(n, 0.);
+        velocity_diagonal.assign(n, 0.);
         for (int row = 0; row < n; ++row)
           if (diagonal_positions[row] != absent_position)
-            diagonal[row] = arrays.value[diagonal_positions[row]];
+            {
+              diagonal[row] = std::abs(arrays.value[diagonal_positions[row]]);
+              if (is_velocity_dof[row])
+                velocity_diagonal[row] = diagonal[row];
+            }
 
         for (int row = 0; row < n; ++row)
           {
-            double weight = std::abs(diagonal[row]);
+            double weight = diagonal[row];
             if (!is_velocity_dof[row])
               for (int k = arrays.row_start[row]; k < arrays.row_start[row + 1]; ++k)
                 {
-                  const int column = arrays.column[k];
-                  if (is_velocity_dof[column] && diagonal[column] != 0.)
-                    weight += arrays.value[k] * arrays.value[k] / std::abs(diagonal[column]);
+                  const double d = velocity_diagonal[arrays.column[k]];
+                  if (d != 0.)
+                    weight += arrays.value[k] * arrays.value[k] / d;
                 }
             scaling[row] = weight > 0. ? 1. / std::sqrt(weight) : 1.;
           }
@@ -1927,15 +1940,17 @@ namespace PFEM
     // column's scaling becomes NaN, 1 or 0, and inf times 0 is NaN), and a
     // finite system has a positive, finite scaling: this pass also checks
     // that the assembled system is finite.
-    bool finite = true;
+    bool          finite = true;
+    const double *scale  = &scaling[0];
     for (int row = 0; row < n; ++row)
       {
+        const double row_scale = scale[row];
         for (int k = arrays.row_start[row]; k < arrays.row_start[row + 1]; ++k)
           {
-            arrays.value[k] = arrays.value[k] * scaling[row] * scaling[arrays.column[k]];
+            arrays.value[k] = arrays.value[k] * row_scale * scale[arrays.column[k]];
             finite &= std::isfinite(arrays.value[k]);
           }
-        arrays.rhs[row] *= scaling[row];
+        arrays.rhs[row] *= row_scale;
         finite &= std::isfinite(arrays.rhs[row]);
       }
     return finite;

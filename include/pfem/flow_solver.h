@@ -512,6 +512,8 @@ namespace PFEM
     /// Where each row's diagonal entry lies in the CSR values
     /// (absent_position: not stored), found once per mesh.
     std::vector<int> diagonal_positions;
+    /// equilibrate_system()'s diagonals, kept to spare the allocations.
+    std::array<std::vector<double>, 2> equilibration_workspace;
 
     /// Add the cell matrix and right-hand side (local DoFs in
     /// scratch.dof_indices) to the system.
