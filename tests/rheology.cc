@@ -185,6 +185,43 @@ main(int argc, char **argv)
     check_derivatives("bingham", law, rate, 100.);
   }
 
+  // evaluate_at_pressures(), which the P1-P1 assembly calls once per cell,
+  // gives what evaluate() gives at each pressure, to the bit: every law,
+  // every regularisation (the cap both reached and not), tension, and
+  // eps_dot = 0.
+  {
+    Parameters::Material m = default_material();
+    m.max_viscosity        = 1e4;
+    m.dilatancy            = true;
+    for (const std::string regularisation :
+         {"minimum strain rate", "viscosity cap", "Papanastasiou"})
+      for (const std::string name :
+           {"newtonian", "flow formulation", "strain-rate dependent", "mu(I)", "bingham"})
+        {
+          m.rheology       = name;
+          m.regularisation = regularisation;
+          const auto   law         = create_rheology(m);
+          const double pressures[] = {-50., 0., 30., 2e3, 1e5};
+          bool         same        = true;
+          for (const double rate : {0., 1e-9, 1e-3, 2., 300.})
+            {
+              const RheologyInput input{rate, 0., 0.4};
+              ViscosityResponse   batch[5];
+              law->evaluate_at_pressures(input, pressures, 5, batch);
+              for (unsigned int q = 0; q < 5; ++q)
+                {
+                  const ViscosityResponse one = law->evaluate({rate, pressures[q], 0.4});
+                  same &= batch[q].viscosity == one.viscosity &&
+                          batch[q].d_viscosity_d_strain_rate == one.d_viscosity_d_strain_rate &&
+                          batch[q].d_viscosity_d_pressure == one.d_viscosity_d_pressure;
+                }
+            }
+          deallog << name << ", " << regularisation
+                  << ": evaluate_at_pressures() = evaluate() at each pressure: "
+                  << PFEMTests::check(same) << std::endl;
+        }
+  }
+
   // Every law can be created by its name in the parameter file.
   {
     Parameters::Material m = default_material();
