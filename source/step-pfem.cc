@@ -578,8 +578,17 @@ namespace PFEM
   {
     const FiniteElement<dim>            &fe = dof_handler.get_fe();
     std::vector<types::global_dof_index> dofs(fe.n_dofs_per_cell());
+    const auto on_wall = [this](const unsigned int vertex) {
+      return particles.is_wall(mesh.particle_of_vertex[vertex]);
+    };
     for (const auto &cell : dof_handler.active_cell_iterators())
       {
+        // Every constrained support point lies on a wall vertex of its cell.
+        bool touches_wall = false;
+        for (const unsigned int v : cell->vertex_indices())
+          touches_wall |= on_wall(cell->vertex_index(v));
+        if (!touches_wall)
+          continue;
         cell->get_dof_indices(dofs);
         for (unsigned int i = 0; i < dofs.size(); ++i)
           {
