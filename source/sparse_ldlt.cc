@@ -737,8 +737,8 @@ namespace PFEM
       }
     if (nu > 0)
       keep_update(s, workspace);
-    MatrixMap<Number>(factor.data() + factor_start[s], m, ns, Eigen::OuterStride<>(m)) =
-      F.leftCols(ns);
+    // The pivot columns are contiguous in both: one copy.
+    std::copy_n(F.data(), std::size_t(m) * ns, factor.data() + factor_start[s]);
   }
 
 
