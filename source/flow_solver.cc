@@ -51,19 +51,8 @@ namespace PFEM
     double
     effective_strain_rate(const Tensor<2, dim> &velocity_gradient)
     {
-      // d = sym(grad v) in plain numbers (SymmetricTensor's element access
-      // is slow in this hot loop); the same arithmetic as symmetrize().
-      double d[dim][dim];
-      for (unsigned int i = 0; i < dim; ++i)
-        {
-          d[i][i] = velocity_gradient[i][i];
-          for (unsigned int j = i + 1; j < dim; ++j)
-            d[i][j] = d[j][i] = (velocity_gradient[i][j] + velocity_gradient[j][i]) * 0.5;
-        }
-      double trace = d[0][0];
-      for (unsigned int i = 1; i < dim; ++i)
-        trace += d[i][i];
-      const double mean = trace / 3.;
+      const SymmetricTensor<2, dim> d    = symmetrize(velocity_gradient);
+      const double                  mean = trace(d) / 3.;
 
       double norm_squared = (3 - dim) * mean * mean;
       for (unsigned int i = 0; i < dim; ++i)
@@ -77,17 +66,16 @@ namespace PFEM
 
 
 
-    /// Every pair of vertices of a simplex is an edge.
-    template <typename CellIterator>
+    /// Every pair of vertices of a simplex is an edge; vertex(a) gives
+    /// vertex a of n_vertices.
+    template <typename VertexOf>
     double
-    longest_edge(const CellIterator &cell)
+    longest_edge(const unsigned int n_vertices, const VertexOf &vertex)
     {
       double longest_squared = 0.;
-      for (unsigned int a = 0; a < cell->n_vertices(); ++a)
-        for (unsigned int b = a + 1; b < cell->n_vertices(); ++b)
-          longest_squared =
-            std::max(longest_squared,
-                     cell->vertex(a).distance_square(cell->vertex(b)));
+      for (unsigned int a = 0; a < n_vertices; ++a)
+        for (unsigned int b = a + 1; b < n_vertices; ++b)
+          longest_squared = std::max(longest_squared, vertex(a).distance_square(vertex(b)));
       return std::sqrt(longest_squared);
     }
 
@@ -778,7 +766,7 @@ namespace PFEM
     vertex_pressure.assign(n_vertices, 0.);
 
     constexpr unsigned int                     n_components = dim + 1;
-    const std::vector<types::global_dof_index> &dofs        = vertex_dofs();
+    const std::vector<types::global_dof_index> &dofs        = vertex_dof_table;
     for (unsigned int vertex = 0; vertex < n_vertices; ++vertex)
       {
         const types::global_dof_index *vertex_dof = &dofs[vertex * n_components];
@@ -1063,7 +1051,10 @@ namespace PFEM
     if (!std::isfinite(viscosity_integral))
       throw NumericalFailure("the rheology gave a non-finite viscosity");
     const double tau = step_stabilisation_parameter(cell->active_cell_index(),
-                                                    longest_edge(cell),
+                                                    longest_edge(cell->n_vertices(),
+                                                                 [&cell](const unsigned int a) {
+                                                                   return cell->vertex(a);
+                                                                 }),
                                                     viscosity_integral / measure);
     evaluate_explicit_terms(values.get_quadrature_points(),
                             [&values](const unsigned int i, const unsigned int q) {
@@ -1119,11 +1110,7 @@ namespace PFEM
               scratch.quadrature_points[q] += linear_shape_values(q, a) * vertex[a];
           }
       }
-    double longest_squared = 0.;
-    for (unsigned int a = 0; a < n; ++a)
-      for (unsigned int b = a + 1; b < n; ++b)
-        longest_squared = std::max(longest_squared, vertex[a].distance_square(vertex[b]));
-    data.longest_edge = std::sqrt(longest_squared);
+    data.longest_edge = longest_edge(n, [&vertex](const unsigned int a) { return vertex[a]; });
   }
 
 
@@ -1910,8 +1897,8 @@ namespace PFEM
           }
         // |A_ii| of each row, and of the velocity rows only (0 on pressure
         // rows) for the Schur complement's B diag(A)^-1 B^T.
-        std::vector<double> &diagonal          = equilibration_workspace[0];
-        std::vector<double> &velocity_diagonal = equilibration_workspace[1];
+        std::vector<double> &diagonal          = equilibration_diagonal;
+        std::vector<double> &velocity_diagonal = equilibration_velocity_diagonal;
         diagonal.assign(n, 0.);
         velocity_diagonal.assign(n, 0.);
         for (int row = 0; row < n; ++row)
@@ -2720,15 +2707,6 @@ namespace PFEM
 
 
   template <int dim>
-  const std::vector<types::global_dof_index> &
-  FlowSolver<dim>::vertex_dofs() const
-  {
-    return vertex_dof_table;
-  }
-
-
-
-  template <int dim>
   void
   FlowSolver<dim>::make_vertex_dof_table()
   {
@@ -2754,7 +2732,7 @@ namespace PFEM
   {
     if (!step_anderson || !step_anderson->has_pairs())
       return {};
-    return step_anderson->pairs(vertex_dofs());
+    return step_anderson->pairs(vertex_dof_table);
   }
 
 
@@ -2767,7 +2745,7 @@ namespace PFEM
       return;
     step_anderson =
       std::make_unique<AndersonAcceleration>(parameters.anderson_depth, is_velocity_dof);
-    step_anderson->set_pairs(pairs, vertex_dofs());
+    step_anderson->set_pairs(pairs, vertex_dof_table);
   }
 
 

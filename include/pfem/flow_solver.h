@@ -512,8 +512,10 @@ namespace PFEM
     /// Where each row's diagonal entry lies in the CSR values
     /// (absent_position: not stored), found once per mesh.
     std::vector<int> diagonal_positions;
-    /// equilibrate_system()'s diagonals, kept to spare the allocations.
-    std::array<std::vector<double>, 2> equilibration_workspace;
+    /// equilibrate_system()'s |A_ii|, and those of the velocity rows only
+    /// (0 on pressure rows), kept to spare the allocations.
+    std::vector<double> equilibration_diagonal;
+    std::vector<double> equilibration_velocity_diagonal;
 
     /// Add the cell matrix and right-hand side (local DoFs in
     /// scratch.dof_indices) to the system.
@@ -664,15 +666,11 @@ namespace PFEM
 
     /// Per vertex and component (velocity, then pressure), its vertex DoF
     /// (invalid_dof_index for a vertex in no cell). Taylor-Hood's edge DoFs
-    /// are not among them.
-    const std::vector<types::global_dof_index> &
-    vertex_dofs() const;
-
-    /// Fill vertex_dof_table, vertex_dofs()' table (setup(), after the DoFs
-    /// are numbered).
+    /// are not among them. Filled by make_vertex_dof_table() in setup(),
+    /// after the DoFs are numbered.
+    std::vector<types::global_dof_index> vertex_dof_table;
     void
     make_vertex_dof_table();
-    std::vector<types::global_dof_index> vertex_dof_table;
 
     /// True in the first nonlinear iteration of a solve.
     bool first_iteration = false;
