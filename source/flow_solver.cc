@@ -2269,7 +2269,8 @@ namespace PFEM
     if (!eigen)
       {
         eigen = std::make_unique<EigenSolvers>();
-        eigen->supernodal_single.wide_vector_kernels = parameters.wide_vector_kernels;
+        eigen->supernodal_single.wide_vector_kernels  = parameters.wide_vector_kernels;
+        eigen->supernodal_single.short_vector_kernels = parameters.short_vector_kernels;
       }
     EigenSolvers                     &e    = *eigen;
     // The assembly has found the order of the rows (system_arrays()).

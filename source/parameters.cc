@@ -773,8 +773,19 @@ namespace PFEM
                         "run time): factorisations 20-30% faster on the "
                         "mesh-study column's systems, results that differ from "
                         "the portable kernels' by round-off "
-                        "(doc/benchmark_notes.md). false: the portable kernels, "
-                        "as on other processors and in the double factor.");
+                        "(doc/benchmark_notes.md). false: the portable kernels "
+                        "(Short vector kernels), as on other processors.");
+      prm.declare_entry("Short vector kernels",
+                        "true",
+                        Patterns::Bool(),
+                        "Supernodal_LDLT_single without the wide kernels (no "
+                        "AVX2, or Wide vector kernels = false): its dense "
+                        "kernels in vectors of four floats, which every x86-64 "
+                        "(SSE2) and 64-bit ARM processor has: factorisations "
+                        "about 12% faster than Eigen's loops on the mesh-study "
+                        "column, results that differ from theirs by round-off "
+                        "(doc/benchmark_notes.md). false: Eigen's loops, as in "
+                        "the double factor.");
       prm.declare_entry("Maximum refinement steps",
                         "5",
                         Patterns::Integer(0, 100),
@@ -1044,6 +1055,7 @@ namespace PFEM
       solver.linear_reduction      = prm.get_double("Linear reduction");
       solver.direct_backward_error = prm.get_double("Direct backward error");
       solver.wide_vector_kernels   = prm.get_bool("Wide vector kernels");
+      solver.short_vector_kernels  = prm.get_bool("Short vector kernels");
       solver.max_refinement_steps  = prm.get_integer("Maximum refinement steps");
       solver.max_linear_iterations = prm.get_integer("Maximum linear iterations");
       solver.ilu_fill              = prm.get_integer("ILU fill");

@@ -1,4 +1,5 @@
 #include <pfem/sparse_ldlt.h>
+#include <pfem/short_vector_kernels.h>
 #include <pfem/wide_kernels.h>
 #include <pfem/worker_pool.h>
 
@@ -421,7 +422,8 @@ namespace PFEM
       {
         workspace.front.resize(largest_front * largest_front);
         workspace.block.resize(largest_front * largest_front);
-        workspace.coefficients.resize(largest_front);
+        workspace.coefficients.resize(
+          std::max(largest_front, ShortVectorKernels::workspace_floats(int(largest_front))));
       }
   }
 
@@ -727,9 +729,13 @@ namespace PFEM
     MatrixMap<Number> F(workspace.front.data(), m, m, Eigen::OuterStride<>(m));
     MatrixMap<Number> W(workspace.block.data(), nu, ns, Eigen::OuterStride<>(std::max(nu, 1)));
     if constexpr (std::is_same_v<Number, float>)
-      if (uses_wide_kernels())
-        WideKernels::factorize_front(F.data(), m, ns, W.data(), workspace.coefficients.data());
-    if (!uses_wide_kernels())
+      {
+        if (uses_wide_kernels())
+          WideKernels::factorize_front(F.data(), m, ns, W.data(), workspace.coefficients.data());
+        else if (uses_short_vector_kernels())
+          ShortVectorKernels::factorize_front(F.data(), m, ns, W.data(), workspace.coefficients.data());
+      }
+    if (!uses_wide_kernels() && !uses_short_vector_kernels())
       {
         factorize_panel(F, W, ns);
         if (nu > 0)
@@ -873,10 +879,14 @@ namespace PFEM
   {
     const int m = L.rows(), ns = L.cols();
     if constexpr (std::is_same_v<Number, float>)
-      if (uses_wide_kernels())
+      if (uses_wide_kernels() || uses_short_vector_kernels())
         {
           gathered.setZero(m - ns);
-          WideKernels::subtract_columns(gathered.data(), L.data() + ns, m, m - ns, x.data(), ns);
+          if (uses_wide_kernels())
+            WideKernels::subtract_columns(gathered.data(), L.data() + ns, m, m - ns, x.data(), ns);
+          else
+            ShortVectorKernels::subtract_columns(
+              gathered.data(), L.data() + ns, m, m - ns, x.data(), ns);
           for (int t = ns; t < m; ++t)
             y[row[t]] += gathered[t - ns];
           return;
@@ -897,10 +907,11 @@ namespace PFEM
   {
     const int m = L.rows(), ns = L.cols();
     if constexpr (std::is_same_v<Number, float>)
-      if (uses_wide_kernels())
+      if (uses_wide_kernels() || uses_short_vector_kernels())
         {
+          const auto dot = uses_wide_kernels() ? WideKernels::dot : ShortVectorKernels::dot;
           for (int k = 0; k < ns; ++k)
-            x[k] -= WideKernels::dot(L.data() + std::size_t(k) * m + ns, g.data(), m - ns);
+            x[k] -= dot(L.data() + std::size_t(k) * m + ns, g.data(), m - ns);
           return;
         }
     x.noalias() -= L.bottomRows(m - ns).transpose() * g;

@@ -80,13 +80,13 @@ add_test(NAME step_pfem_single_precision_factor
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties(step_pfem_single_precision_factor PROPERTIES
   FAIL_REGULAR_EXPRESSION "a solve of Supernodal_LDLT_single did not refine")
-# Taylor-Hood water is too badly conditioned for a float factor: on 38 of
+# Taylor-Hood water is too badly conditioned for a float factor: on 42 of
 # the meshes of tests/dam_break_taylor_hood.prm a solve does not refine to
 # the backward error, and it and the mesh's later solves use the double
 # factor, which must give that test's output (front 0.080283504 m, max
-# velocity 0.85875057 m/s) to 8 digits. The portable kernels, so that the
-# count is the same on every processor (41 with the wide ones of an AVX2
-# processor, with the same results).
+# velocity 0.85875057 m/s) to 8 digits. The short vector kernels, so that
+# the count is the same on every processor (41 with the wide ones of an
+# AVX2 processor, 38 with Eigen's loops, with the same results).
 add_test(NAME step_pfem_single_precision_fallback
   COMMAND step-pfem ${CMAKE_CURRENT_SOURCE_DIR}/dam_break_taylor_hood.prm
           --set "Flow solver/Direct solver package=Supernodal_LDLT_single"
@@ -95,7 +95,7 @@ add_test(NAME step_pfem_single_precision_fallback
           --set "Output/Directory=single_precision_fallback" --overwrite
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties(step_pfem_single_precision_fallback PROPERTIES
-  PASS_REGULAR_EXPRESSION "note: on 38 meshes a solve of Supernodal_LDLT_single did not refine"
+  PASS_REGULAR_EXPRESSION "note: on 42 meshes a solve of Supernodal_LDLT_single did not refine"
   FAIL_REGULAR_EXPRESSION "a check of Checks/Bounds failed")
 # A preset file read after the scene sets the bounds (printed as "check ...")
 # and an end time of 10 steps; --set comes last and cuts it to 3 steps.

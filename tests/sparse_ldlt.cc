@@ -10,9 +10,9 @@
 // refinement (refine_solution) must repair a factor made inaccurate by a
 // small pivot, and report the backward error when it may not refine; and
 // it must bring a factor in single precision to double's accuracy. The
-// single factor's wide kernels (AVX2, where the processor has them) must
-// give the portable kernels' solution to float accuracy and report a zero
-// pivot too. The threads come from a WorkerPool, which must run every job
+// single factor's short vector kernels (four floats) and wide kernels
+// (AVX2, where the processor has them) must give the solution of its Eigen
+// loops to float accuracy and report a zero pivot too. The threads come from a WorkerPool, which must run every job
 // once and rethrow the failure of the lowest one.
 
 #include <pfem/sparse_ldlt.h>
@@ -238,7 +238,7 @@ namespace
   /// copies of [0 1; 1 0], which has no LDL^T factorisation.
   template <typename Solver = SparseLDLT>
   bool
-  zero_pivot_reported(const int n_blocks, const unsigned int threads)
+  zero_pivot_reported(const int n_blocks, const unsigned int threads, const bool wide = true)
   {
     Entries K;
     for (int k = 0; k < n_blocks; ++k)
@@ -248,7 +248,8 @@ namespace
       }
     const CompressedRows A = compress(K);
     Solver               solver;
-    solver.threads = threads;
+    solver.threads             = threads;
+    solver.wide_vector_kernels = wide;
     solver.analyze(A.n, A.row_start.data(), A.column.data());
     try
       {
@@ -312,27 +313,32 @@ namespace
                     << PFEMTests::check(relative_error(x, x_exact) < 1e-10) << std::endl;
   }
 
-  /// The single factor with the portable kernels and with the wide ones
-  /// (the same kernels where the processor has no AVX2): both accurate
-  /// to float's precision, and within 1e-5 of each other.
+  /// The single factor with Eigen's loops, the short vector kernels and
+  /// the wide ones (the short ones where the processor has no AVX2): each
+  /// accurate to float's precision, and within 1e-5 of Eigen's.
   void
-  check_wide_kernels(const std::string &name, const Entries &K)
+  check_kernels(const std::string &name, const Entries &K)
   {
     const CompressedRows A = compress(K);
-    std::vector<double>  x_exact, x[2];
-    for (const bool wide : {false, true})
+    std::vector<double>  x_exact, x[3];
+    for (const int kernels : {0, 1, 2})
       {
         SparseLDLTSingle solver;
-        solver.wide_vector_kernels = wide;
+        solver.short_vector_kernels = kernels >= 1;
+        solver.wide_vector_kernels  = kernels == 2;
         solver.analyze(A.n, A.row_start.data(), A.column.data());
-        std::tie(x_exact, x[wide]) = solve_known_system(solver, A);
+        std::tie(x_exact, x[kernels]) = solve_known_system(solver, A);
       }
-    dealii::deallog << name << ", single precision, portable and wide kernels: relative errors "
-                    << "below 1e-4: "
-                    << PFEMTests::check(relative_error(x[0], x_exact) < 1e-4 &&
-                                        relative_error(x[1], x_exact) < 1e-4)
-                    << ", solutions within 1e-5: "
-                    << PFEMTests::check(relative_error(x[1], x[0]) < 1e-5) << std::endl;
+    bool accurate = true, close = true;
+    for (const int kernels : {0, 1, 2})
+      {
+        accurate = accurate && relative_error(x[kernels], x_exact) < 1e-4;
+        close    = close && relative_error(x[kernels], x[0]) < 1e-5;
+      }
+    dealii::deallog << name << ", single precision, Eigen, short and wide kernels: relative "
+                    << "errors below 1e-4: " << PFEMTests::check(accurate)
+                    << ", solutions within 1e-5 of Eigen's: " << PFEMTests::check(close)
+                    << std::endl;
   }
 
   void
@@ -418,9 +424,12 @@ main()
 
   check_refinement();
   check_single_precision("grid 20x20 with Dirichlet nodes", saddle_point_matrix(20, 20, 0, true));
-  check_wide_kernels("grid 20x20 with Dirichlet nodes", saddle_point_matrix(20, 20, 0, true));
-  check_wide_kernels("grid 37x23", saddle_point_matrix(37, 23, 0, false));
-  check_wide_kernels("two bodies", saddle_point_matrix(16, 10, 7, true));
+  check_kernels("grid 20x20 with Dirichlet nodes", saddle_point_matrix(20, 20, 0, true));
+  check_kernels("grid 37x23", saddle_point_matrix(37, 23, 0, false));
+  check_kernels("two bodies", saddle_point_matrix(16, 10, 7, true));
   dealii::deallog << "single precision, zero pivot reported: "
                   << PFEMTests::check(zero_pivot_reported<SparseLDLTSingle>(50, 1)) << std::endl;
+  dealii::deallog << "single precision, short vector kernels, zero pivot reported: "
+                  << PFEMTests::check(zero_pivot_reported<SparseLDLTSingle>(50, 1, false))
+                  << std::endl;
 }

@@ -208,6 +208,7 @@ namespace PFEM
       double           linear_reduction; ///< block AMG: of the warm start's residual
       double           direct_backward_error; ///< LDL^T packages: refined to this
       bool             wide_vector_kernels; ///< float factor: AVX2 kernels if the CPU has them
+      bool             short_vector_kernels; ///< float factor otherwise: four-float vector kernels
       unsigned int     max_refinement_steps;
       unsigned int     max_linear_iterations;
       unsigned int     ilu_fill;

@@ -1,6 +1,7 @@
 #ifndef pfem_sparse_ldlt_h
 #define pfem_sparse_ldlt_h
 
+#include <pfem/short_vector_kernels.h>
 #include <pfem/wide_kernels.h>
 
 #include <algorithm>
@@ -220,6 +221,11 @@ namespace PFEM
     /// mesh-study column's systems, and results that differ by round-off).
     /// false: the portable kernels everywhere, as a double factor does.
     bool wide_vector_kernels = true;
+    /// A float factor without the wide kernels uses those of
+    /// ShortVectorKernels (four-float vectors; results that differ from
+    /// Eigen's loops by round-off). false: Eigen's loops, as a double
+    /// factor does.
+    bool short_vector_kernels = true;
 
   private:
     std::vector<Number> factor;
@@ -249,6 +255,13 @@ namespace PFEM
     uses_wide_kernels() const
     {
       return std::is_same_v<Number, float> && wide_vector_kernels && WideKernels::available();
+    }
+
+    bool
+    uses_short_vector_kernels() const
+    {
+      return std::is_same_v<Number, float> && !uses_wide_kernels() && short_vector_kernels &&
+             ShortVectorKernels::available();
     }
 
     // The triangular solves' products with the rows of a supernode's
