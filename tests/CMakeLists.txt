@@ -85,8 +85,8 @@ set_tests_properties(step_pfem_single_precision_factor PROPERTIES
 # the backward error, and it and the mesh's later solves use the double
 # factor, which must give that test's output (front 0.080283504 m, max
 # velocity 0.85875057 m/s) to 8 digits. The short vector kernels, so that
-# the count is the same on every processor (41 with the wide ones of an
-# AVX2 processor, 38 with Eigen's loops, with the same results).
+# the count is the same on every x86-64 processor (41 with the wide ones
+# of an AVX2 processor, 38 with Eigen's loops, with the same results).
 add_test(NAME step_pfem_single_precision_fallback
   COMMAND step-pfem ${CMAKE_CURRENT_SOURCE_DIR}/dam_break_taylor_hood.prm
           --set "Flow solver/Direct solver package=Supernodal_LDLT_single"
