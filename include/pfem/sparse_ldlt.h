@@ -219,7 +219,7 @@ namespace PFEM
     /// A float factor on a processor with AVX2 and FMA uses the dense
     /// kernels of WideKernels (found at run time; 20-30% faster on the
     /// mesh-study column's systems, and results that differ by round-off).
-    /// false: the portable kernels everywhere, as a double factor does.
+    /// false: the kernels of a processor without them (below).
     bool wide_vector_kernels = true;
     /// A float factor without the wide kernels uses those of
     /// ShortVectorKernels (four-float vectors; results that differ from

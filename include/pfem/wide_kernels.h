@@ -8,9 +8,9 @@ namespace PFEM
    * in AVX2 and fused multiply-add instructions. They are compiled for
    * those instructions inside the portable build and may be called only
    * where available() says the processor has them; the factor then uses
-   * them instead of its portable (Eigen, SSE2) loops. They do the same
-   * arithmetic in another order, so a factor differs from the portable
-   * one by round-off. Matrices are column-major with leading dimension ld.
+   * them instead of ShortVectorKernels (or Eigen's loops). They do the
+   * same arithmetic in another order, with fused multiply-adds, so a
+   * factor differs from theirs by round-off. Matrices are column-major with leading dimension ld.
    */
   namespace WideKernels
   {
