@@ -206,11 +206,13 @@ namespace PFEM
         for (int k = 0; k < ns; ++k)
           for (int j = 0; j < 4; ++j)
             w[4 * k + j] = splat(W[std::size_t(k) * nu + c0 + j]);
-        int r = c0;
-        if (nu - r >= 8)
-          update_tile<2>(F22, L21, ld, w, ns, c0, r, true), r += 8;
+        // The diagonal block in the first tile, of 8 rows if they fit.
+        const int first_rows = nu - c0 >= 8 ? 8 : 4;
+        if (first_rows == 8)
+          update_tile<2>(F22, L21, ld, w, ns, c0, c0, true);
         else
-          update_tile<1>(F22, L21, ld, w, ns, c0, r, true), r += 4;
+          update_tile<1>(F22, L21, ld, w, ns, c0, c0, true);
+        int r = c0 + first_rows;
         for (; r + 8 <= nu; r += 8)
           update_tile<2>(F22, L21, ld, w, ns, c0, r, false);
         for (; r + 4 <= nu; r += 4)
