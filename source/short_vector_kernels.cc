@@ -142,6 +142,24 @@ namespace PFEM
       }
 
 
+      /// Entry (row, column) of F22 -= L21 W^T on its own.
+      void
+      update_entry(float       *F22,
+                   const float *L21,
+                   const int    ld,
+                   const float *W,
+                   const int    nu,
+                   const int    ns,
+                   const int    row,
+                   const int    column)
+      {
+        float sum = F22[std::size_t(column) * ld + row];
+        for (int k = 0; k < ns; ++k)
+          sum -= L21[std::size_t(k) * ld + row] * W[std::size_t(k) * nu + column];
+        F22[std::size_t(column) * ld + row] = sum;
+      }
+
+
       /// Rows r .. r + 4V - 1 of the four columns c0 .. c0 + 3 of
       /// F22 -= L21 W^T, with w[4k + j] = W(c0 + j, k) in every lane. With
       /// `diagonal` (r = c0) the first vector of column c0 + j keeps its
@@ -219,13 +237,7 @@ namespace PFEM
           update_tile<1>(F22, L21, ld, w, ns, c0, r, false);
         for (; r < nu; ++r)
           for (int j = 0; j < 4; ++j)
-            {
-              float *entry = F22 + std::size_t(c0 + j) * ld + r;
-              float  sum   = *entry;
-              for (int k = 0; k < ns; ++k)
-                sum -= L21[std::size_t(k) * ld + r] * w[4 * k + j][0];
-              *entry = sum;
-            }
+            update_entry(F22, L21, ld, W, nu, ns, r, c0 + j);
       }
 
 
@@ -245,12 +257,7 @@ namespace PFEM
           update_four_columns(F22, L21, ld, W, nu, ns, c0, w);
         for (int c = c0; c < nu; ++c)
           for (int r = c; r < nu; ++r)
-            {
-              float sum = F22[std::size_t(c) * ld + r];
-              for (int k = 0; k < ns; ++k)
-                sum -= L21[std::size_t(k) * ld + r] * W[std::size_t(k) * nu + c];
-              F22[std::size_t(c) * ld + r] = sum;
-            }
+            update_entry(F22, L21, ld, W, nu, ns, r, c);
       }
     } // namespace
 

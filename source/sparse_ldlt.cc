@@ -735,7 +735,7 @@ namespace PFEM
         else if (uses_short_vector_kernels())
           ShortVectorKernels::factorize_front(F.data(), m, ns, W.data(), workspace.coefficients.data());
       }
-    if (!uses_wide_kernels() && !uses_short_vector_kernels())
+    if (!uses_vector_kernels())
       {
         factorize_panel(F, W, ns);
         if (nu > 0)
@@ -879,7 +879,7 @@ namespace PFEM
   {
     const int m = L.rows(), ns = L.cols();
     if constexpr (std::is_same_v<Number, float>)
-      if (uses_wide_kernels() || uses_short_vector_kernels())
+      if (uses_vector_kernels())
         {
           gathered.setZero(m - ns);
           if (uses_wide_kernels())
@@ -907,7 +907,7 @@ namespace PFEM
   {
     const int m = L.rows(), ns = L.cols();
     if constexpr (std::is_same_v<Number, float>)
-      if (uses_wide_kernels() || uses_short_vector_kernels())
+      if (uses_vector_kernels())
         {
           const auto dot = uses_wide_kernels() ? WideKernels::dot : ShortVectorKernels::dot;
           for (int k = 0; k < ns; ++k)

@@ -12,8 +12,9 @@
 // it must bring a factor in single precision to double's accuracy. The
 // single factor's short vector kernels (four floats) and wide kernels
 // (AVX2, where the processor has them) must give the solution of its Eigen
-// loops to float accuracy and report a zero pivot too. The threads come from a WorkerPool, which must run every job
-// once and rethrow the failure of the lowest one.
+// loops to float accuracy and report a zero pivot too. The threads come
+// from a WorkerPool, which must run every job once and rethrow the failure
+// of the lowest one.
 
 #include <pfem/sparse_ldlt.h>
 #include <pfem/worker_pool.h>

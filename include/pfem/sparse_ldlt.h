@@ -264,6 +264,13 @@ namespace PFEM
              ShortVectorKernels::available();
     }
 
+    /// The wide or the short kernels rather than Eigen's loops.
+    bool
+    uses_vector_kernels() const
+    {
+      return uses_wide_kernels() || uses_short_vector_kernels();
+    }
+
     // The triangular solves' products with the rows of a supernode's
     // factor below its pivots.
     template <typename FactorBlock, typename Segment, typename Vector>

@@ -10,7 +10,8 @@ namespace PFEM
    * where available() says the processor has them; the factor then uses
    * them instead of ShortVectorKernels (or Eigen's loops). They do the
    * same arithmetic in another order, with fused multiply-adds, so a
-   * factor differs from theirs by round-off. Matrices are column-major with leading dimension ld.
+   * factor differs from theirs by round-off. Matrices are column-major
+   * with leading dimension ld.
    */
   namespace WideKernels
   {
