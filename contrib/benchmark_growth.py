@@ -11,10 +11,14 @@ and of one step can both be read. Writes doc/benchmark_growth.md.
 --solver "LABEL|Entry=value|..." (repeatable) runs each law once per such
 set of `Flow solver` entries, for example
 --solver "direct" --solver "block AMG|Linear solver=block AMG|Linear reduction=1e-2".
+--preset FILE (repeatable) reads a parameter file after the scene, before
+the --solver entries. --steps 0 runs each case to the scene's end (whole
+collapses, one run each, no ParaView output; otherwise the fastest of
+three, ParaView output every 10 steps).
 
 Usage: contrib/benchmark_growth.py [--build DIR] [--steps 10] [--laws water,...]
-                                   [--solver LABEL|ENTRY=VALUE|...]... [--threads N]
-                                   [--output FILE]
+                                   [--spacings 1.5,0.75,0.375] [--preset FILE]... [--solver LABEL|ENTRY=VALUE|...]...
+                                   [--threads N] [--output FILE]
 """
 import argparse
 import math
@@ -40,7 +44,12 @@ def mesh_study_scene(tag):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--build", default=os.path.join(ROOT, "build"))
-    parser.add_argument("--steps", type=int, default=10)
+    parser.add_argument("--steps", type=int, default=10,
+                        help="steps from rest per case; 0: to the scene's end")
+    parser.add_argument("--spacings", default="1.5,0.75,0.375",
+                        help="comma-separated subset of the spacings in mm: 1.5, 0.75, 0.375")
+    parser.add_argument("--preset", action="append", default=[],
+                        help="parameter file read after the scene (repeatable)")
     parser.add_argument("--laws", default="water,flow formulation",
                         help="comma-separated subset of: water, flow formulation")
     parser.add_argument("--solver", action="append", default=[],
@@ -51,6 +60,16 @@ def main():
     args = parser.parse_args()
     if args.threads < 1:
         sys.exit("--threads %d: must be at least 1" % args.threads)
+    if args.steps < 0:
+        sys.exit("--steps %d: must be at least 0 (0: to the scene's end)" % args.steps)
+    spacings = [(tag, h) for tag, h in SPACINGS if "%g" % (1e3 * h) in args.spacings.split(",")]
+    if len(spacings) < 2:
+        sys.exit("--spacings %s: need at least two of 1.5, 0.75, 0.375" % args.spacings)
+    presets = ""
+    for preset in args.preset:
+        if not os.path.isfile(preset):
+            sys.exit("--preset %s: no such file" % preset)
+        presets += "include %s\n" % os.path.abspath(preset)
     laws = [l for l in LAWS if l[0] in args.laws.split(",")]
     if args.solver:
         variants = [benchmark.parse_variant(text, "--solver") for text in args.solver]
@@ -61,9 +80,10 @@ def main():
     binary = os.path.join(args.build, "step-pfem")
 
     lines = ["# Growth of the cost with the particle count", "",
-             "Mesh-study geometry (a_i = 10), the first %d steps from rest, %s. "
+             "Mesh-study geometry (a_i = 10), %s, %s. "
              "Written by `%s`. Machine: %s; %s." % (
-                 args.steps,
+                 "the first %d steps from rest" % args.steps if args.steps else
+                 "whole collapses (one run each)",
                  "one thread" if args.threads == 1 else "%d threads" % args.threads,
                  shlex.join(["contrib/benchmark_growth.py"] + sys.argv[1:]),
                  benchmark.machine(), benchmark.build_flavour(args.build)),
@@ -73,12 +93,17 @@ def main():
     with tempfile.TemporaryDirectory() as workdir:
         for index, (law, extra) in enumerate(laws):
             points = []
-            for tag, h in SPACINGS:
+            for tag, h in spacings:
                 scene = mesh_study_scene(tag)
+                # Whole collapses: no ParaView output (it would cost as much
+                # as a step every ten steps at 0.375 mm).
+                step_cap = ("subsection Time stepping\n  set Maximum steps = %d\nend\n"
+                            % args.steps if args.steps else
+                            "subsection Output\n  set VTU interval = 0\nend\n")
                 summary, timing, rss_kb = benchmark.run_scene(
                     binary, scene, os.path.join(workdir, "%d_%s" % (index, tag)),
-                    extra + "subsection Time stepping\n  set Maximum steps = %d\nend\n"
-                    % args.steps, threads=args.threads)
+                    presets + extra + step_cap, repeat=None if args.steps else 1,
+                    threads=args.threads)
                 steps = int(summary["steps"])
                 ms = 1e3 * float(timing["total"]) / steps
                 solve = 1e3 * float(timing.get("3c linear solve", 0.)) / steps
@@ -88,16 +113,18 @@ def main():
                     summary["step_cuts"], summary["nonlinear_iterations"], ms, solve,
                     rss_kb / 1024))
                 print(lines[-1], flush=True)
-            (n0, t0), (n1, t1), (n2, t2) = points
             lines.append("")
-            lines.append("- %s: cost per step grows like N^%.2f from %d to %d mesh nodes and "
-                         "N^%.2f from %d to %d." % (law, math.log(t1 / t0) / math.log(n1 / n0),
-                                                     n0, n1, math.log(t2 / t1) / math.log(n2 / n1),
-                                                     n1, n2))
+            lines.append("- %s: cost per step grows like %s." % (law, " and ".join(
+                "N^%.2f from %d to %d mesh nodes" % (math.log(t1 / t0) / math.log(n1 / n0), n0, n1)
+                for (n0, t0), (n1, t1) in zip(points, points[1:]))))
             lines.append("")
-    lines.append("The first steps from rest are the hardest for the nonlinear iteration "
-                 "(many iterations and step cuts), so the granular rows are the worst case "
-                 "of a collapse, not its mean.")
+    if args.steps:
+        lines.append("The first steps from rest are the hardest for the nonlinear iteration "
+                     "(many iterations and step cuts), so the granular rows are the worst "
+                     "case of a collapse, not its mean.")
+    else:
+        lines.append("Whole collapses: the cost per step is the mean over the run, and the "
+                     "mesh nodes are those at the end.")
     with open(args.output, "w") as f:
         f.write("\n".join(lines) + "\n")
     print("wrote " + args.output)

@@ -406,6 +406,7 @@ namespace PFEM
     locate_front_entries(set_lower_triangle(row_start_in, column), below.children);
     set_children(below.children);
     schedule_threads(front_work());
+    set_solve_schedule();
     return largest_front;
   }
 
@@ -677,6 +678,27 @@ namespace PFEM
 
 
 
+  // For the parallel forward solve: the rows of each supernode in a subtree
+  // that lie above its subtree (a suffix of its sorted rows), and where its
+  // update of them is kept.
+  void
+  SupernodalStructure::set_solve_schedule()
+  {
+    const int n_supernodes = first_column.size() - 1;
+    solve_kept_start.assign(n_supernodes + 1, 0);
+    for (const int root : subtree_roots)
+      for (int s = subtree_first[root]; s <= root; ++s)
+        {
+          const int *begin = rows.data() + row_start[s] + pivot_count(s);
+          const int *end   = rows.data() + row_start[s + 1];
+          solve_kept_start[s + 1] = end - std::lower_bound(begin, end, first_column[root + 1]);
+        }
+    for (int s = 0; s < n_supernodes; ++s)
+      solve_kept_start[s + 1] += solve_kept_start[s];
+  }
+
+
+
   template <typename Number>
   void
   BasicSparseLDLT<Number>::factorize(const double *value)
@@ -818,64 +840,169 @@ namespace PFEM
 
 
 
+  // The triangular solves, supernode by supernode: L D z = b forwards,
+  // then L^T x = z backwards. With subtrees (threads > 1 and a large
+  // factor), the threads take the subtrees, and each sum is formed in the
+  // same order as on one thread, so x is the same to the bit:
+  // - forwards, a subtree's supernodes update the rows of its own
+  //   supernodes at once, and keep their updates of the rows above the
+  //   subtrees; one thread then walks all supernodes in order, adding the
+  //   kept updates and solving with the supernodes above the subtrees;
+  // - backwards, one thread solves with the supernodes above the subtrees,
+  //   then the threads take the subtrees (each supernode reads only the
+  //   rows of its ancestors).
   template <typename Number>
   void
   BasicSparseLDLT<Number>::solve(const double *b, double *x) const
   {
-    using Matrix = Eigen::Matrix<Number, Eigen::Dynamic, Eigen::Dynamic>;
     const int                                n_supernodes = first_column.size() - 1;
     Eigen::Matrix<Number, Eigen::Dynamic, 1> y(n), gathered;
     for (int k = 0; k < n; ++k)
       y[k] = Number(b[permutation[k]]);
 
-    // L y = b, supernode by supernode.
-    for (int s = 0; s < n_supernodes; ++s)
+    if (solves_in_parallel())
+      solve_in_parallel(y);
+    else
       {
-        const int  first = first_column[s], ns = pivot_count(s);
-        const int  m   = front_size(s);
-        const int *row = rows.data() + row_start[s];
-        const Eigen::Map<const Matrix> L(factor.data() + factor_start[s], m, ns);
-        auto ys = y.segment(first, ns);
-        L.topRows(ns).template triangularView<Eigen::UnitLower>().solveInPlace(ys);
-        subtract_below_pivots(L, ys, row, y, gathered);
-      }
-    // D z = y.
-    for (int s = 0; s < n_supernodes; ++s)
-      {
-        const int m = front_size(s);
-        for (int c = 0; c < pivot_count(s); ++c)
-          y[first_column[s] + c] /= factor[factor_start[s] + std::size_t(c) * m + c];
-      }
-    // L^T x = z, backwards.
-    for (int s = n_supernodes - 1; s >= 0; --s)
-      {
-        const int  first = first_column[s], ns = pivot_count(s);
-        const int  m   = front_size(s);
-        const int *row = rows.data() + row_start[s];
-        const Eigen::Map<const Matrix> L(factor.data() + factor_start[s], m, ns);
-        gathered.resize(m - ns);
-        for (int t = ns; t < m; ++t)
-          gathered[t - ns] = y[row[t]];
-        auto ys = y.segment(first, ns);
-        subtract_transposed_below_pivots(L, gathered, ys);
-        L.topRows(ns).template triangularView<Eigen::UnitLower>().transpose().solveInPlace(ys);
+        for (int s = 0; s < n_supernodes; ++s)
+          {
+            forward_supernode(s, y, gathered);
+            add_update(s, gathered.data(), pivot_count(s), front_size(s), y);
+          }
+        for (int s = n_supernodes - 1; s >= 0; --s)
+          backward_supernode(s, y, gathered);
       }
     for (int k = 0; k < n; ++k)
       x[permutation[k]] = y[k];
   }
 
 
+  template <typename Number>
+  template <typename Vector>
+  void
+  BasicSparseLDLT<Number>::solve_in_parallel(Vector &y) const
+  {
+    const int           n_supernodes = first_column.size() - 1;
+    std::vector<Vector> gathered(workspaces.size());
+    Vector              kept_updates(solve_kept_start.back());
 
-  // y[row[t]] -= (L21 x)[t - ns] for the rows t >= ns of a supernode's
-  // factor L (m x ns) below its pivots; `gathered` is work space.
+    // Forwards: the subtrees, then everything in order on one thread.
+    std::atomic<std::size_t> next_subtree{0};
+    worker_pool().run(workspaces.size(), [&](const unsigned int t) {
+      for (std::size_t k; (k = next_subtree++) < subtree_roots.size();)
+        {
+          const int root = subtree_roots[k];
+          for (int s = subtree_first[root]; s <= root; ++s)
+            {
+              forward_supernode(s, y, gathered[t]);
+              const int ns = pivot_count(s), kept = solve_kept_rows(s);
+              const int above = front_size(s) - kept; // the rows from here on
+              add_update(s, gathered[t].data(), ns, above, y);
+              std::copy_n(gathered[t].data() + above - ns,
+                          kept,
+                          kept_updates.data() + solve_kept_start[s]);
+            }
+        }
+    });
+    for (int s = 0; s < n_supernodes; ++s)
+      if (role[s] == Role::above_subtrees)
+        {
+          forward_supernode(s, y, gathered[0]);
+          add_update(s, gathered[0].data(), pivot_count(s), front_size(s), y);
+        }
+      else if (solve_kept_rows(s) > 0)
+        add_update(s,
+                   kept_updates.data() + solve_kept_start[s],
+                   front_size(s) - solve_kept_rows(s),
+                   front_size(s),
+                   y);
+
+    // Backwards: above the subtrees on one thread, then the subtrees.
+    for (auto s = top_supernodes.rbegin(); s != top_supernodes.rend(); ++s)
+      backward_supernode(*s, y, gathered[0]);
+    next_subtree = 0;
+    worker_pool().run(workspaces.size(), [&](const unsigned int t) {
+      for (std::size_t k; (k = next_subtree++) < subtree_roots.size();)
+        {
+          const int root = subtree_roots[k];
+          for (int s = root; s >= subtree_first[root]; --s)
+            backward_supernode(s, y, gathered[t]);
+        }
+    });
+  }
+
+
+  // Forwards at supernode s: its entries of y become those of
+  // z = (L D)^-1 b, and `gathered` holds its update of the rows below its
+  // pivots (add_update() adds it).
+  template <typename Number>
+  template <typename Vector>
+  void
+  BasicSparseLDLT<Number>::forward_supernode(const int s, Vector &y, Vector &gathered) const
+  {
+    using Matrix   = Eigen::Matrix<Number, Eigen::Dynamic, Eigen::Dynamic>;
+    const int first = first_column[s], ns = pivot_count(s);
+    const int m     = front_size(s);
+    const Eigen::Map<const Matrix> L(factor.data() + factor_start[s], m, ns);
+    auto                           ys = y.segment(first, ns);
+    L.topRows(ns).template triangularView<Eigen::UnitLower>().solveInPlace(ys);
+    update_below_pivots(L, ys, gathered);
+    for (int c = 0; c < ns; ++c) // D, while L is in the cache
+      ys[c] /= L(c, c);
+  }
+
+
+  // y at the rows t of supernode s, ns <= begin <= t < end, takes the
+  // update in `values` (entry t - begin).
+  template <typename Number>
+  template <typename Vector>
+  void
+  BasicSparseLDLT<Number>::add_update(const int     s,
+                                      const Number *values,
+                                      const int     begin,
+                                      const int     end,
+                                      Vector       &y) const
+  {
+    const int *row = rows.data() + row_start[s];
+    // The vector kernels give -L21 x, Eigen's loops L21 x.
+    if (uses_vector_kernels())
+      for (int t = begin; t < end; ++t)
+        y[row[t]] += values[t - begin];
+    else
+      for (int t = begin; t < end; ++t)
+        y[row[t]] -= values[t - begin];
+  }
+
+
+  // Backwards at supernode s: x_s = L11^-T (z_s - L21^T x_below).
+  template <typename Number>
+  template <typename Vector>
+  void
+  BasicSparseLDLT<Number>::backward_supernode(const int s, Vector &y, Vector &gathered) const
+  {
+    using Matrix    = Eigen::Matrix<Number, Eigen::Dynamic, Eigen::Dynamic>;
+    const int  first = first_column[s], ns = pivot_count(s);
+    const int  m   = front_size(s);
+    const int *row = rows.data() + row_start[s];
+    const Eigen::Map<const Matrix> L(factor.data() + factor_start[s], m, ns);
+    gathered.resize(m - ns);
+    for (int t = ns; t < m; ++t)
+      gathered[t - ns] = y[row[t]];
+    auto ys = y.segment(first, ns);
+    subtract_transposed_below_pivots(L, gathered, ys);
+    L.topRows(ns).template triangularView<Eigen::UnitLower>().transpose().solveInPlace(ys);
+  }
+
+
+
+  // gathered = L21 x (Eigen's loops) or -L21 x (the vector kernels), for
+  // the rows of a supernode's factor L (m x ns) below its pivots.
   template <typename Number>
   template <typename FactorBlock, typename Segment, typename Vector>
   void
-  BasicSparseLDLT<Number>::subtract_below_pivots(const FactorBlock &L,
-                                                 const Segment     &x,
-                                                 const int         *row,
-                                                 Vector            &y,
-                                                 Vector            &gathered) const
+  BasicSparseLDLT<Number>::update_below_pivots(const FactorBlock &L,
+                                               const Segment     &x,
+                                               Vector            &gathered) const
   {
     const int m = L.rows(), ns = L.cols();
     if constexpr (std::is_same_v<Number, float>)
@@ -887,13 +1014,9 @@ namespace PFEM
           else
             ShortVectorKernels::subtract_columns(
               gathered.data(), L.data() + ns, m, m - ns, x.data(), ns);
-          for (int t = ns; t < m; ++t)
-            y[row[t]] += gathered[t - ns];
           return;
         }
     gathered.noalias() = L.bottomRows(m - ns) * x;
-    for (int t = ns; t < m; ++t)
-      y[row[t]] -= gathered[t - ns];
   }
 
 

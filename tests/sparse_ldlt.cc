@@ -5,8 +5,9 @@
 // round-off. Variants: Dirichlet nodes (velocity rows reduced to the
 // diagonal, so the unknowns of a node no longer share one pattern), two
 // disconnected bodies, a new factorisation on the same pattern, fundamental
-// supernodes only, two threads (whose solution must be bit for bit that of
-// one), and a zero pivot, which must be reported. Iterative
+// supernodes only, two threads in the factorisation and the triangular
+// solves (whose solution must be bit for bit that of one, in double and in
+// float with each kernel), and a zero pivot, which must be reported. Iterative
 // refinement (refine_solution) must repair a factor made inaccurate by a
 // small pivot, and report the backward error when it may not refine; and
 // it must bring a factor in single precision to double's accuracy. The
@@ -212,27 +213,50 @@ namespace
   }
 
 
-  /// Two threads, each taking subtrees of the elimination tree: the
-  /// schedule must split the tree, and the solution must be bit for bit
-  /// that of one thread.
+  /// The solutions of `solver` on one thread and on two, whose threads
+  /// take subtrees of the elimination tree in the factorisation and in the
+  /// triangular solves; the estimated speed-up of two and whether they
+  /// solved in parallel.
+  template <typename Solver>
+  std::tuple<std::vector<double>, std::vector<double>, double, bool>
+  solutions_on_one_and_two_threads(const CompressedRows &A, Solver solver)
+  {
+    std::vector<double> x[2];
+    for (const unsigned int threads : {1u, 2u})
+      {
+        solver.threads = threads;
+        solver.analyze(A.n, A.row_start.data(), A.column.data());
+        x[threads - 1] = solve_known_system(solver, A).second;
+      }
+    return {x[0], x[1], solver.estimated_thread_speedup(), solver.solves_in_parallel()};
+  }
+
+  /// Two threads: the schedule must split the tree, and the solution must
+  /// be bit for bit that of one thread, for the double factor and for the
+  /// float one with each of its kernels.
   void
   check_threads(const std::string &name, const Entries &K)
   {
-    const CompressedRows             A = compress(K);
-    std::vector<std::vector<double>> x(2);
-    double                           speedup = 0.;
-    for (const unsigned int threads : {1u, 2u})
-      {
-        SparseLDLT solver;
-        solver.threads = threads;
-        solver.analyze(A.n, A.row_start.data(), A.column.data());
-        speedup        = solver.estimated_thread_speedup();
-        x[threads - 1] = solve_known_system(solver, A).second;
-      }
+    const CompressedRows A = compress(K);
+    const auto [x1, x2, speedup, parallel] = solutions_on_one_and_two_threads(A, SparseLDLT());
     dealii::deallog << name << ", 2 threads: tree split (estimated speed-up above 1.2): "
                     << PFEMTests::check(speedup > 1.2)
+                    << ", solved in parallel: " << PFEMTests::check(parallel)
                     << ", solution bit for bit that of 1 thread: "
-                    << PFEMTests::check(x[0] == x[1]) << std::endl;
+                    << PFEMTests::check(x1 == x2) << std::endl;
+    bool same = true;
+    for (const int kernels : {0, 1, 2})
+      {
+        SparseLDLTSingle single;
+        single.short_vector_kernels = kernels >= 1;
+        single.wide_vector_kernels  = kernels == 2;
+        const auto [y1, y2, single_speedup, single_parallel] =
+          solutions_on_one_and_two_threads(A, single);
+        same = same && single_parallel && y1 == y2;
+      }
+    dealii::deallog << name << ", 2 threads, single precision, Eigen, short and wide kernels: "
+                    << "solved in parallel, solution bit for bit that of 1 thread: "
+                    << PFEMTests::check(same) << std::endl;
   }
 
   /// Whether factorize() reports a zero pivot: the matrix is n_blocks

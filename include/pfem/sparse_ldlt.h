@@ -44,7 +44,15 @@ namespace PFEM
       return thread_speedup;
     }
 
-    /// Threads for factorize(), taken into account by analyze().
+    /// Whether solve() shares the triangular solves between the threads,
+    /// as factorize() does (the schedule found subtrees worth sharing).
+    bool
+    solves_in_parallel() const
+    {
+      return !subtree_roots.empty();
+    }
+
+    /// Threads for factorize() and solve(), taken into account by analyze().
     unsigned int threads = 1;
 
     /// Relaxed supernodes: merge a column group into its child's
@@ -109,6 +117,17 @@ namespace PFEM
     std::vector<std::size_t> kept_start;
     std::size_t              kept_size      = 0;
     double                   thread_speedup = 1.;
+
+    // The parallel solve's updates of the rows above the subtrees: those of
+    // supernode s from solve_kept_start[s] (none above the subtrees).
+    std::vector<std::size_t> solve_kept_start;
+
+    int
+    solve_kept_rows(const int s) const
+    {
+      return solve_kept_start[s + 1] - solve_kept_start[s];
+    }
+
 
     /// Pivots (columns of L) of supernode s.
     int
@@ -176,6 +195,8 @@ namespace PFEM
                     const double               total_work);
     void
     assign_roles(const std::vector<double> &subtree_work);
+    void
+    set_solve_schedule();
   };
 
 
@@ -199,7 +220,9 @@ namespace PFEM
    * share out disjoint subtrees of the elimination tree, and the
    * supernodes above them follow on one thread. Every front is summed and
    * factorised in the same order as with one thread, so the factor is bit
-   * for bit the same for any number of threads.
+   * for bit the same for any number of threads. solve() shares the same
+   * subtrees in both triangular solves and keeps each sum's order, so the
+   * solution is bit for bit the same too.
    */
   template <typename Number>
   class BasicSparseLDLT : public SupernodalStructure
@@ -271,15 +294,25 @@ namespace PFEM
       return uses_wide_kernels() || uses_short_vector_kernels();
     }
 
-    // The triangular solves' products with the rows of a supernode's
-    // factor below its pivots.
+    // The triangular solves (solve()), supernode by supernode.
+    template <typename Vector>
+    void
+    solve_in_parallel(Vector &y) const;
+    template <typename Vector>
+    void
+    forward_supernode(int s, Vector &y, Vector &gathered) const;
+    template <typename Vector>
+    void
+    add_update(int s, const Number *values, int begin, int end, Vector &y) const;
+    template <typename Vector>
+    void
+    backward_supernode(int s, Vector &y, Vector &gathered) const;
+
+    // Their products with the rows of a supernode's factor below its
+    // pivots.
     template <typename FactorBlock, typename Segment, typename Vector>
     void
-    subtract_below_pivots(const FactorBlock &L,
-                          const Segment     &x,
-                          const int         *row,
-                          Vector            &y,
-                          Vector            &gathered) const;
+    update_below_pivots(const FactorBlock &L, const Segment &x, Vector &gathered) const;
     template <typename FactorBlock, typename Vector, typename Segment>
     void
     subtract_transposed_below_pivots(const FactorBlock &L, const Vector &g, Segment &&x) const;
