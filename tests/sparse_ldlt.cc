@@ -215,13 +215,14 @@ namespace
 
   /// The solutions of `solver` on one thread and on two, whose threads
   /// take subtrees of the elimination tree in the factorisation and in the
-  /// triangular solves; the estimated speed-up of two and whether they
-  /// solved in parallel.
+  /// triangular solves (parallel_solve_entries = 0: at any size); the
+  /// estimated speed-up of two and whether they solved in parallel.
   template <typename Solver>
   std::tuple<std::vector<double>, std::vector<double>, double, bool>
   solutions_on_one_and_two_threads(const CompressedRows &A, Solver solver)
   {
     std::vector<double> x[2];
+    solver.parallel_solve_entries = 0;
     for (const unsigned int threads : {1u, 2u})
       {
         solver.threads = threads;

@@ -44,16 +44,25 @@ namespace PFEM
       return thread_speedup;
     }
 
-    /// Whether solve() shares the triangular solves between the threads,
-    /// as factorize() does (the schedule found subtrees worth sharing).
+    /// Whether solve() shares the triangular solves between the threads:
+    /// where factorize() does and L has at least parallel_solve_entries
+    /// stored entries.
     bool
     solves_in_parallel() const
     {
-      return !subtree_roots.empty();
+      return !subtree_roots.empty() && factor_start.back() >= parallel_solve_entries;
     }
 
     /// Threads for factorize() and solve(), taken into account by analyze().
     unsigned int threads = 1;
+
+    /// The smallest factor whose triangular solves the threads share. On
+    /// two threads the mesh-study column's solves at 0.375 mm (13.5 M
+    /// entries) take 7% less time shared, those at 0.75 mm (2.4 M) about
+    /// as long, and those at 1.5 mm (0.4 M) 5-10% longer: the threads'
+    /// start and the solution's cache lines that move between the cores
+    /// cost more than half a small solve (doc/benchmark_notes.md).
+    std::size_t parallel_solve_entries = 4000000;
 
     /// Relaxed supernodes: merge a column group into its child's
     /// supernode while it has at most this many columns and at most this
