@@ -137,7 +137,6 @@ namespace PFEM
       return solve_kept_start[s + 1] - solve_kept_start[s];
     }
 
-
     /// Pivots (columns of L) of supernode s.
     int
     pivot_count(const int s) const
