@@ -108,7 +108,11 @@ def main():
                 ms = 1e3 * float(timing["total"]) / steps
                 solve = 1e3 * float(timing.get("3c linear solve", 0.)) / steps
                 points.append((int(summary["mesh_nodes_final"]), ms))
-                lines.append("| %s | %g mm | %s | %s | %d | %s | %s | %.0f | %.0f | %.0f |" % (
+                # Whole collapses take ~10 ms a step at 1.5 mm: one decimal.
+                row = ("| %s | %g mm | %s | %s | %d | %s | %s | %.0f | %.0f | %.0f |"
+                       if args.steps else
+                       "| %s | %g mm | %s | %s | %d | %s | %s | %.1f | %.1f | %.0f |")
+                lines.append(row % (
                     law, 1e3 * h, summary["particles_final"], summary["mesh_nodes_final"], steps,
                     summary["step_cuts"], summary["nonlinear_iterations"], ms, solve,
                     rss_kb / 1024))
