@@ -95,23 +95,23 @@ def main():
             points = []
             for tag, h in spacings:
                 scene = mesh_study_scene(tag)
-                # Whole collapses: no ParaView output (it would cost as much
-                # as a step every ten steps at 0.375 mm).
-                step_cap = ("subsection Time stepping\n  set Maximum steps = %d\nend\n"
-                            % args.steps if args.steps else
-                            "subsection Output\n  set VTU interval = 0\nend\n")
+                # A step cap, or for whole collapses no ParaView output (it
+                # would cost as much as a step every ten steps at 0.375 mm).
+                run_entries = ("subsection Time stepping\n  set Maximum steps = %d\nend\n"
+                               % args.steps if args.steps else
+                               "subsection Output\n  set VTU interval = 0\nend\n")
                 summary, timing, rss_kb = benchmark.run_scene(
                     binary, scene, os.path.join(workdir, "%d_%s" % (index, tag)),
-                    presets + extra + step_cap, repeat=None if args.steps else 1,
+                    presets + extra + run_entries, repeat=None if args.steps else 1,
                     threads=args.threads)
                 steps = int(summary["steps"])
                 ms = 1e3 * float(timing["total"]) / steps
                 solve = 1e3 * float(timing.get("3c linear solve", 0.)) / steps
                 points.append((int(summary["mesh_nodes_final"]), ms))
                 # Whole collapses take ~10 ms a step at 1.5 mm: one decimal.
-                row = ("| %s | %g mm | %s | %s | %d | %s | %s | %.0f | %.0f | %.0f |"
-                       if args.steps else
-                       "| %s | %g mm | %s | %s | %d | %s | %s | %.1f | %.1f | %.0f |")
+                ms_format = "%.0f" if args.steps else "%.1f"
+                row = ("| %s | %g mm | %s | %s | %d | %s | %s | " + ms_format + " | "
+                       + ms_format + " | %.0f |")
                 lines.append(row % (
                     law, 1e3 * h, summary["particles_final"], summary["mesh_nodes_final"], steps,
                     summary["step_cuts"], summary["nonlinear_iterations"], ms, solve,
