@@ -10,7 +10,9 @@ and of one step can both be read. Writes doc/benchmark_growth.md.
 
 --solver "LABEL|Entry=value|..." (repeatable) runs each law once per such
 set of `Flow solver` entries, for example
---solver "direct" --solver "block AMG|Linear solver=block AMG|Linear reduction=1e-2".
+--solver "direct" --solver "block AMG|Linear solver=block AMG|Linear reduction=1e-2";
+an entry with a section path sets that section's entry instead, for example
+--solver "particle order|Remeshing/Cell order=particles".
 --preset FILE (repeatable) reads a parameter file after the scene, before
 the --solver entries. --steps 0 runs each case to the scene's end (whole
 collapses, one run each, no ParaView output; otherwise the fastest of
@@ -53,7 +55,8 @@ def main():
     parser.add_argument("--laws", default="water,flow formulation",
                         help="comma-separated subset of: water, flow formulation")
     parser.add_argument("--solver", action="append", default=[],
-                        help="LABEL|Entry=value|...: Flow solver entries of one variant")
+                        help="LABEL|Entry=value|...: Flow solver entries of one variant "
+                        "(Section/Entry=value: an entry of another section)")
     parser.add_argument("--threads", type=int, default=1,
                         help="DEAL_II_NUM_THREADS of the runs (the supernodal LDLT uses them)")
     parser.add_argument("--output", default=os.path.join(ROOT, "doc", "benchmark_growth.md"))
@@ -74,8 +77,8 @@ def main():
     if args.solver:
         variants = [benchmark.parse_variant(text, "--solver") for text in args.solver]
         laws = [("%s, %s" % (law, label),
-                 extra + benchmark.prm_entries(("Flow solver/" + entry, value)
-                                               for entry, value in entries))
+                 extra + benchmark.prm_entries((entry if "/" in entry else "Flow solver/" + entry,
+                                                value) for entry, value in entries))
                 for law, extra in laws for label, entries in variants]
     binary = os.path.join(args.build, "step-pfem")
 
@@ -87,11 +90,13 @@ def main():
                  "one thread" if args.threads == 1 else "%d threads" % args.threads,
                  shlex.join(["contrib/benchmark_growth.py"] + sys.argv[1:]),
                  benchmark.machine(), benchmark.build_flavour(args.build)),
-             "", "| law | h | particles | mesh nodes | steps | step cuts | nonlinear iterations "
-             "| ms per step | ms of linear solve per step | peak RSS [MB] |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             ""]
+    header = ["| law | h | particles | mesh nodes | steps | step cuts | nonlinear iterations "
+              "| ms per step | ms of linear solve per step | peak RSS [MB] |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     with tempfile.TemporaryDirectory() as workdir:
         for index, (law, extra) in enumerate(laws):
+            lines += header  # one table per law and variant
             points = []
             for tag, h in spacings:
                 scene = mesh_study_scene(tag)

@@ -2,6 +2,9 @@
 
 #include <pfem/mesh.h>
 
+#include <algorithm>
+#include <numeric>
+
 namespace PFEM
 {
   namespace
@@ -14,13 +17,38 @@ namespace PFEM
         area += cell->measure();
       return area;
     }
+
+
+    /// The alpha shape's triangles in the given order (as indices).
+    std::vector<unsigned int>
+    cell_sequence(const std::vector<std::array<unsigned int, 3>> &triangles,
+                  const CellOrder                                 cell_order)
+    {
+      std::vector<unsigned int> sequence(triangles.size());
+      std::iota(sequence.begin(), sequence.end(), 0u);
+      if (cell_order == CellOrder::particles)
+        {
+          // Each triangle's particle indices, ascending, compared lexicographically.
+          std::vector<std::array<unsigned int, 3>> sorted = triangles;
+          for (auto &t : sorted)
+            std::sort(t.begin(), t.end());
+          // Distinct triangles: distinct keys, so one order.
+          std::sort(sequence.begin(),
+                    sequence.end(),
+                    [&sorted](const unsigned int a, const unsigned int b) {
+                      return sorted[a] < sorted[b];
+                    });
+        }
+      return sequence;
+    }
   } // namespace
 
 
   void
   build_mesh(const ParticleCloud<2> &particles,
              const AlphaShape       &alpha_shape,
-             ParticleMesh           &mesh)
+             ParticleMesh           &mesh,
+             const CellOrder         cell_order)
   {
     // Number the vertices: the particles in the mesh, in particle order.
     mesh.vertex_of_particle.assign(particles.size(), numbers::invalid_unsigned_int);
@@ -36,10 +64,11 @@ namespace PFEM
 
     // The alpha shape delivers counter-clockwise triangles, which is the
     // positive orientation of deal.II's reference triangle.
-    std::vector<CellData<2>> cells(alpha_shape.triangles.size(), CellData<2>(3));
+    const std::vector<unsigned int> sequence = cell_sequence(alpha_shape.triangles, cell_order);
+    std::vector<CellData<2>>        cells(sequence.size(), CellData<2>(3));
     for (unsigned int c = 0; c < cells.size(); ++c)
       for (unsigned int v = 0; v < 3; ++v)
-        cells[c].vertices[v] = mesh.vertex_of_particle[alpha_shape.triangles[c][v]];
+        cells[c].vertices[v] = mesh.vertex_of_particle[alpha_shape.triangles[sequence[c]][v]];
 
     mesh.triangulation.clear();
     mesh.triangulation.create_triangulation(vertices, cells, SubCellData());

@@ -450,6 +450,19 @@ namespace PFEM
                         "time step keeps it). 0: off (the displacement alone "
                         "decides). Else at least Time stepping/Maximum time "
                         "step.");
+      prm.declare_entry("Cell order",
+                        "alpha shape",
+                        Patterns::Selection("alpha shape|particles"),
+                        "Order of the cells of each rebuilt mesh, which the "
+                        "DoF numbers follow. alpha shape: CGAL's face order, "
+                        "scattered over the domain. particles: by the lowest "
+                        "particle indices of each triangle, so that neighbours "
+                        "in the initial particle grid stay neighbours in "
+                        "memory, and the assembly touches fewer cache "
+                        "lines: 7% off a step at 45 000 particles on one "
+                        "thread, nothing measurable at 4 000 "
+                        "(doc/benchmark_notes.md). The results differ by the "
+                        "solvers' round-off.");
       prm.leave_subsection();
     }
 
@@ -990,6 +1003,9 @@ namespace PFEM
       remeshing.drop_dry_wall_triangles = prm.get_bool("Drop dry wall triangles");
       remeshing.remesh_displacement     = prm.get_double("Remesh displacement");
       remeshing.remesh_interval         = prm.get_double("Remesh interval");
+      remeshing.cell_order              = prm.get("Cell order") == "particles" ?
+                                            CellOrder::particles :
+                                            CellOrder::alpha_shape;
       prm.leave_subsection();
       return remeshing;
     }

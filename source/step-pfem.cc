@@ -416,7 +416,7 @@ namespace PFEM
       if (same_cells)
         move_mesh(particles, mesh);
       else
-        build_mesh(particles, alpha_shape, mesh);
+        build_mesh(particles, alpha_shape, mesh, parameters.remeshing.cell_order);
       mesh_is_new = mesh_is_new || !same_cells;
     }
     position_at_remesh  = triangulated_positions;

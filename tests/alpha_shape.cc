@@ -10,6 +10,7 @@
 #include <pfem/remesher.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <random>
 #include <utility>
@@ -529,6 +530,21 @@ namespace
             << std::endl;
   }
 
+  // Material particles on an nx x ny grid of spacing h, each coordinate
+  // jittered by up to 0.2 h, row by row.
+  ParticleCloud<2>
+  jittered_block(const int nx, const int ny, const unsigned int seed)
+  {
+    std::mt19937     gen(seed);
+    const auto       jitter = [&]() { return 0.2 * h * (2. * (gen() / 4294967296.) - 1.); };
+    ParticleCloud<2> particles;
+    for (int j = 0; j < ny; ++j)
+      for (int i = 0; i < nx; ++i)
+        particles.add(Point<2>(i * h + jitter(), j * h + jitter()), ParticleKind::material);
+    return particles;
+  }
+
+
   // 10. A mesh may be moved instead of rebuilt when the new alpha shape has
   // the same triangles on the same particles: a jittered block moved by
   // 1e-4 h keeps its triangles, and the moved mesh has the vertices and cells
@@ -537,12 +553,7 @@ namespace
   void
   test_same_cells()
   {
-    std::mt19937 gen(4321);
-    const auto   jitter = [&]() { return 0.2 * h * (2. * (gen() / 4294967296.) - 1.); };
-    ParticleCloud<2> particles;
-    for (int j = 0; j < 8; ++j)
-      for (int i = 0; i < 8; ++i)
-        particles.add(Point<2>(i * h + jitter(), j * h + jitter()), ParticleKind::material);
+    ParticleCloud<2>        particles = jittered_block(8, 8, 4321);
     const std::vector<bool> no_wall(particles.size(), false);
     const auto shape = [&]() { return compute_alpha_shape(particles.position, no_wall, alpha, h); };
 
@@ -584,6 +595,63 @@ namespace
     deallog << "same cells: a particle replaced by a new one at its place: "
             << PFEMTests::check(!has_same_cells(mesh, particles, shape())) << std::endl;
   }
+
+
+  // The particle indices of a mesh's cells, each triple ascending, in the
+  // order of the triangulation's cells.
+  std::vector<std::array<unsigned int, 3>>
+  cell_particles(const ParticleMesh &mesh)
+  {
+    std::vector<std::array<unsigned int, 3>> cells;
+    for (const auto &cell : mesh.triangulation.active_cell_iterators())
+      {
+        std::array<unsigned int, 3> t;
+        for (const unsigned int v : cell->vertex_indices())
+          t[v] = mesh.particle_of_vertex[cell->vertex_index(v)];
+        std::sort(t.begin(), t.end());
+        cells.push_back(t);
+      }
+    return cells;
+  }
+
+
+  // 11. Remeshing/Cell order = particles: the alpha shape's cells, each once,
+  // sorted by their particle indices, with the same area; the order depends
+  // on the triangles only, so a moved mesh is still the rebuilt one.
+  void
+  test_cell_order()
+  {
+    ParticleCloud<2>        particles = jittered_block(12, 10, 97);
+    const std::vector<bool> no_wall(particles.size(), false);
+    const auto shape = [&]() { return compute_alpha_shape(particles.position, no_wall, alpha, h); };
+
+    ParticleMesh by_alpha_shape, by_particles;
+    build_mesh(particles, shape(), by_alpha_shape, CellOrder::alpha_shape);
+    build_mesh(particles, shape(), by_particles, CellOrder::particles);
+    const auto alpha_shape_cells = cell_particles(by_alpha_shape);
+    const auto particle_cells    = cell_particles(by_particles);
+    auto       sorted_cells      = alpha_shape_cells;
+    std::sort(sorted_cells.begin(), sorted_cells.end());
+    deallog << "cell order: " << particle_cells.size() << " cells, in particle order: "
+            << PFEMTests::check(particle_cells == sorted_cells) << std::endl;
+    deallog << "cell order: the alpha shape's order differs: "
+            << PFEMTests::check(alpha_shape_cells != sorted_cells) << std::endl;
+    deallog << "cell order: the same area: "
+            << PFEMTests::check(std::abs(by_particles.area - by_alpha_shape.area) <=
+                                1e-14 * by_alpha_shape.area)
+            << std::endl;
+
+    for (auto &x : particles.position)
+      x += Point<2>(-0.5e-4 * h, 1e-4 * h);
+    const AlphaShape nudged = shape();
+    const bool       same   = has_same_cells(by_particles, particles, nudged);
+    move_mesh(particles, by_particles);
+    ParticleMesh rebuilt;
+    build_mesh(particles, nudged, rebuilt, CellOrder::particles);
+    deallog << "cell order: nudged, the moved mesh is the rebuilt one: "
+            << PFEMTests::check(same && cell_particles(by_particles) == cell_particles(rebuilt))
+            << std::endl;
+  }
 } // namespace
 
 
@@ -606,6 +674,7 @@ main(int argc, char **argv)
   test_dry_wall(ccw);
   test_free_surface_alpha(ccw);
   test_same_cells();
+  test_cell_order();
   // 5.
   deallog << "all kept triangles counter-clockwise: " << PFEMTests::check(ccw)
           << std::endl;

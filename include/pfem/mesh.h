@@ -3,6 +3,7 @@
 
 #include <deal.II/grid/tria.h>
 
+#include <pfem/parameters.h>
 #include <pfem/particles.h>
 #include <pfem/remesher.h>
 
@@ -41,13 +42,15 @@ namespace PFEM
 
   /**
    * Rebuild `mesh` from the kept triangles of the alpha shape: vertices in
-   * particle order, cells with positive orientation, boundary faces marked
-   * wall (both ends wall particles) or free surface.
+   * particle order, cells with positive orientation in the given order (a
+   * function of the triangles alone, not of the positions), boundary faces
+   * marked wall (both ends wall particles) or free surface.
    */
   void
   build_mesh(const ParticleCloud<2> &particles,
              const AlphaShape       &alpha_shape,
-             ParticleMesh           &mesh);
+             ParticleMesh           &mesh,
+             CellOrder               cell_order = CellOrder::alpha_shape);
 
   /**
    * True if build_mesh(particles, alpha_shape, mesh) would give `mesh` again,

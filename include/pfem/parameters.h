@@ -32,6 +32,13 @@ namespace PFEM
     using std::runtime_error::runtime_error;
   };
 
+  /// The order of the cells of the rebuilt mesh, which deal.II's DoFs follow.
+  enum class CellOrder
+  {
+    alpha_shape, ///< as the alpha shape delivers them (CGAL's face order)
+    particles    ///< by their lowest particle indices, then the next ones
+  };
+
   enum class Discretisation
   {
     p1p1_pspg,  ///< equal-order P1-P1 with PSPG pressure stabilisation
@@ -146,6 +153,7 @@ namespace PFEM
       /// [s] Also remesh at the times k * this, steps shortened to land on
       /// them; the displacement 0 then means no other remesh (0: off)
       double remesh_interval;
+      CellOrder cell_order;
     } remeshing;
 
     struct TimeStepping
