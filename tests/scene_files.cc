@@ -79,7 +79,8 @@ main(int argc, char **argv)
               << ", Anderson across steps = " << s.anderson_across_steps
               << ", chord test = " << s.chord_stopping_test
               << ", velocity scale = " << s.nonlinear_velocity_scale
-              << " m/s, dt at rest = " << p.time.rest_time_step << " s" << std::endl;
+              << " m/s, dt at rest = " << p.time.rest_time_step << " s, cells in particle order = "
+              << (p.remeshing.cell_order == CellOrder::particles) << std::endl;
     }
 
   // A lifted door stands one spacing beyond the column: the material is the
