@@ -153,7 +153,7 @@ namespace PFEM
       /// [s] Also remesh at the times k * this, steps shortened to land on
       /// them; the displacement 0 then means no other remesh (0: off)
       double remesh_interval;
-      CellOrder cell_order;
+      CellOrder cell_order; ///< the rebuilt mesh's cells, and so its DoFs
     } remeshing;
 
     struct TimeStepping
