@@ -1,8 +1,9 @@
 // The alpha shape of compute_alpha_shape() on particle layouts whose answer
 // is known from the geometry: full and L-shaped grids, separate blocks, a
 // lone particle, material on wall rows, coincident and jittered particles,
-// the dry-wall rule and the free-surface alpha across a gap; and when a
-// mesh built from an alpha shape may be moved instead of rebuilt.
+// the dry-wall rule and the free-surface alpha across a gap; when a mesh
+// built from an alpha shape may be moved instead of rebuilt; and the order
+// of its cells.
 // Every expected value is computed here from the layout, not by the code
 // under test.
 
