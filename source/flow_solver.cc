@@ -484,6 +484,7 @@ namespace PFEM
     lagged_stabilisation.assign(triangulation.n_active_cells(), 0.);
     rows_sorted.reset();
     diagonal_positions.clear();
+    row_partition = RowPartition();
     cell_entry_positions.assign(std::size_t(triangulation.n_active_cells()) *
                                   fe.n_dofs_per_cell() * fe.n_dofs_per_cell(),
                                 unset_position);
@@ -1147,7 +1148,8 @@ namespace PFEM
   // the same sums, read from previous_values through the cell's DoFs.
   template <int dim>
   void
-  FlowSolver<dim>::evaluate_linear_explicit_terms(const LinearCell &data)
+  FlowSolver<dim>::evaluate_linear_explicit_terms(const LinearCell &data,
+                                                  LinearCellForces &forces) const
   {
     constexpr unsigned int n        = LinearCell::n;
     const bool             previous = inertia_coefficient != 0. || compressibility_coefficient != 0.;
@@ -1162,11 +1164,11 @@ namespace PFEM
         }
     for (unsigned int q = 0; q < quadrature.size(); ++q)
       {
-        Tensor<1, dim> &force = scratch.explicit_force[q];
+        Tensor<1, dim> &force = forces.explicit_force[q];
         for (unsigned int c = 0; c < dim; ++c)
           force[c] = (*constant_body_force)[c];
-        scratch.pspg_force[q]        = force;
-        scratch.previous_pressure[q] = 0.;
+        forces.pspg_force[q]        = force;
+        forces.previous_pressure[q] = 0.;
         if (!previous)
           continue;
         for (unsigned int a = 0; a < n; ++a)
@@ -1174,10 +1176,10 @@ namespace PFEM
             const double phi = linear_shape_values(q, a);
             for (unsigned int c = 0; c < dim; ++c)
               force[c] += inertia_coefficient * (velocity[c * n + a] * phi);
-            scratch.previous_pressure[q] += pressure[a] * phi;
+            forces.previous_pressure[q] += pressure[a] * phi;
           }
         if (parameters.pspg_inertia_residual)
-          scratch.pspg_force[q] = force;
+          forces.pspg_force[q] = force;
       }
   }
 
@@ -1187,32 +1189,53 @@ namespace PFEM
   void
   FlowSolver<dim>::compute_linear_cells()
   {
-    constexpr unsigned int n   = LinearCell::n;
-    const unsigned int     n_q = quadrature.size();
-    linear_cell_JxW.resize(dof_handler.get_triangulation().n_active_cells() * n_q);
-    const auto shape_value = [this](const unsigned int i, const unsigned int q) {
-      return linear_shape_values(q, dof_base_function[i]);
-    };
-
+    linear_cell_JxW.resize(dof_handler.get_triangulation().n_active_cells() * quadrature.size());
     // The DoFs, and which are constrained, stay on a kept mesh (reuse_mesh()).
     if (!linear_cell_dofs_stored)
       store_linear_cell_dofs();
+    // A body force function is evaluated through the scratch: one thread.
+    if (constant_body_force)
+      for_each_cell_block(
+        [this](const unsigned int begin, const unsigned int end) { compute_linear_cells(begin, end); });
+    else
+      compute_linear_cells(0, linear_cells.size());
+    distribute_volume_correction();
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::compute_linear_cells(const unsigned int begin, const unsigned int end)
+  {
+    constexpr unsigned int n   = LinearCell::n;
+    const unsigned int     n_q = quadrature.size();
+    const auto shape_value = [this](const unsigned int i, const unsigned int q) {
+      return linear_shape_values(q, dof_base_function[i]);
+    };
     const std::vector<Point<dim>> &vertices = dof_handler.get_triangulation().get_vertices();
     const bool                     need_previous =
       inertia_coefficient != 0. || compressibility_coefficient != 0.;
-    for (unsigned int index = 0; index < linear_cells.size(); ++index)
+    LinearCellForces forces;
+    for (unsigned int index = begin; index < end; ++index)
       {
         LinearCell &data = linear_cells[index];
         double     *JxW  = &linear_cell_JxW[index * n_q];
         compute_linear_cell_geometry(vertices, data, JxW);
         if (constant_body_force)
-          evaluate_linear_explicit_terms(data);
+          evaluate_linear_explicit_terms(data, forces);
         else
           {
             if (need_previous)
               for (unsigned int i = 0; i < data.dofs.size(); ++i)
                 scratch.local_previous_solution[i] = previous_values[data.dofs[i]];
             evaluate_explicit_terms(scratch.quadrature_points, shape_value);
+            for (unsigned int q = 0; q < n_q; ++q)
+              {
+                forces.explicit_force[q]    = scratch.explicit_force[q];
+                forces.pspg_force[q]        = scratch.pspg_force[q];
+                forces.previous_pressure[q] = scratch.previous_pressure[q];
+              }
           }
 
         data.pspg_force_integral = Tensor<1, dim>();
@@ -1227,20 +1250,19 @@ namespace PFEM
         for (unsigned int q = 0; q < n_q; ++q)
           {
             const double          dx    = JxW[q];
-            const Tensor<1, dim> &force = scratch.explicit_force[q];
-            data.pspg_force_integral += dx * scratch.pspg_force[q];
+            const Tensor<1, dim> &force = forces.explicit_force[q];
+            data.pspg_force_integral += dx * forces.pspg_force[q];
             for (unsigned int a = 0; a < n; ++a)
               {
                 const double phi_a = linear_shape_values(q, a);
                 data.mean[a] += dx * phi_a;
                 data.force_moment[a] += (dx * phi_a) * force;
-                data.previous_pressure_moment[a] += dx * phi_a * scratch.previous_pressure[q];
+                data.previous_pressure_moment[a] += dx * phi_a * forces.previous_pressure[q];
                 for (unsigned int b = 0; b < n; ++b)
                   data.mass[a][b] += dx * phi_a * linear_shape_values(q, b);
               }
           }
       }
-    distribute_volume_correction();
   }
 
 
@@ -1304,19 +1326,33 @@ namespace PFEM
   void
   FlowSolver<dim>::compute_linear_cell_viscosities()
   {
-    constexpr unsigned int n       = LinearCell::n;
-    const unsigned int     n_q     = quadrature.size();
-    const unsigned int     n_cells = linear_cells.size();
-    linear_cell_viscosities.assign(n_cells, LinearCellViscosity());
+    linear_cell_viscosities.resize(linear_cells.size());
+    for_each_cell_block([this](const unsigned int begin, const unsigned int end) {
+      compute_linear_cell_viscosities(begin, end);
+    });
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::compute_linear_cell_viscosities(const unsigned int begin,
+                                                   const unsigned int end)
+  {
+    constexpr unsigned int n   = LinearCell::n;
+    const unsigned int     n_q = quadrature.size();
+    std::fill(linear_cell_viscosities.begin() + begin,
+              linear_cell_viscosities.begin() + end,
+              LinearCellViscosity());
     if (!rheology.is_linear())
-      for (unsigned int c = 0; c < n_cells; ++c)
+      for (unsigned int c = begin; c < end; ++c)
         {
           LinearCellViscosity &result = linear_cell_viscosities[c];
           result.velocity_gradient    = linear_cell_velocity_gradient(c, current_values);
           result.strain_rate          = effective_strain_rate(result.velocity_gradient);
         }
 
-    for (unsigned int c = 0; c < n_cells; ++c)
+    for (unsigned int c = begin; c < end; ++c)
       {
         LinearCellViscosity &result = linear_cell_viscosities[c];
         const double        *JxW    = &linear_cell_JxW[c * n_q];
@@ -1353,6 +1389,11 @@ namespace PFEM
           }
         if (!std::isfinite(result.integral))
           throw NumericalFailure("the rheology gave a non-finite viscosity");
+        // tau_K of this solve (lagged over its iterations if so set).
+        if (first_iteration && parameters.lag_stabilisation)
+          step_stabilisation_parameter(c,
+                                       linear_cells[c].longest_edge,
+                                       result.integral / result.measure);
       }
   }
 
@@ -1458,21 +1499,59 @@ namespace PFEM
   void
   FlowSolver<dim>::assemble_linear_system_by_parts(const SystemArrays &arrays)
   {
-    const unsigned int n_cells   = linear_cells.size();
-    const std::size_t  n_dofs    = dof_handler.n_dofs();
-    const std::size_t  n_entries = arrays.row_start[n_dofs];
+    if (uses_newton_term())
+      {
+        assemble_linear_system_by_parts_with_newton_term(arrays);
+        return;
+      }
+    const std::size_t n_dofs = dof_handler.n_dofs();
     if (first_iteration)
       {
-        // Every term but the viscous block, with tau_K of this iterate.
+        fixed_matrix_values.resize(arrays.row_start[n_dofs]);
+        fixed_rhs_values.resize(n_dofs);
+      }
+    // Each thread: the rows of its range, from its cells in ascending order.
+    for_each_row_range([&](const RowRange &rows, const unsigned int t) {
+      const int first = arrays.row_start[rows.begin], last = arrays.row_start[rows.end];
+      double   *fixed_value = fixed_matrix_values.data(), *fixed_rhs = fixed_rhs_values.data();
+      if (first_iteration)
+        {
+          // Every term but the viscous block, with tau_K of this iterate.
+          std::fill(arrays.value + first, arrays.value + last, 0.);
+          std::fill(arrays.rhs + rows.begin, arrays.rhs + rows.end, 0.);
+          for (const auto &cell : row_partition.cells[t])
+            add_linear_cell_without_viscous_block(cell.index, arrays, rows, cell.inside);
+          std::copy(arrays.value + first, arrays.value + last, fixed_value + first);
+          std::copy(arrays.rhs + rows.begin, arrays.rhs + rows.end, fixed_rhs + rows.begin);
+        }
+      else
+        {
+          std::copy(fixed_value + first, fixed_value + last, arrays.value + first);
+          std::copy(fixed_rhs + rows.begin, fixed_rhs + rows.end, arrays.rhs + rows.begin);
+        }
+      for (const auto &cell : row_partition.cells[t])
+        add_linear_viscous_block(
+          cell.index, linear_cell_viscosities[cell.index].integral, arrays, rows, cell.inside);
+    });
+  }
+
+
+
+  // The Newton term goes through the scratch: one thread.
+  template <int dim>
+  void
+  FlowSolver<dim>::assemble_linear_system_by_parts_with_newton_term(const SystemArrays &arrays)
+  {
+    const unsigned int n_cells = linear_cells.size();
+    const std::size_t  n_dofs  = dof_handler.n_dofs();
+    const RowRange     all_rows{0, int(n_dofs)};
+    if (first_iteration)
+      {
+        std::fill(arrays.value, arrays.value + arrays.row_start[n_dofs], 0.);
+        std::fill(arrays.rhs, arrays.rhs + n_dofs, 0.);
         for (unsigned int c = 0; c < n_cells; ++c)
-          if (linear_cells[c].has_constrained_dof)
-            {
-              assemble_linear_cell(c, /*with_viscous_block=*/false);
-              add_cell_to_system(c, true, arrays);
-            }
-          else
-            add_linear_cell_without_viscous_block(c, arrays);
-        fixed_matrix_values.assign(arrays.value, arrays.value + n_entries);
+          add_linear_cell_without_viscous_block(c, arrays, all_rows, true);
+        fixed_matrix_values.assign(arrays.value, arrays.value + arrays.row_start[n_dofs]);
         fixed_rhs_values.assign(arrays.rhs, arrays.rhs + n_dofs);
       }
     else
@@ -1482,45 +1561,167 @@ namespace PFEM
       }
     for (unsigned int c = 0; c < n_cells; ++c)
       {
-        add_linear_viscous_block(c, linear_cell_viscosities[c].integral, arrays);
-        if (uses_newton_term())
-          add_linear_tangent_block(c, linear_cell_viscosities[c], arrays);
+        add_linear_viscous_block(c, linear_cell_viscosities[c].integral, arrays, all_rows, true);
+        add_linear_tangent_block(c, linear_cell_viscosities[c], arrays);
       }
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::make_row_ranges(const SystemArrays &arrays)
+  {
+    if (!row_partition.ranges.empty())
+      return;
+    const int    n_rows    = dof_handler.n_dofs();
+    const int    n_threads =
+      problem.cells_follow_space ?
+        std::max(1, std::min<int>(worker_threads(), n_rows / min_rows_per_thread)) :
+        1;
+    const double n_entries = arrays.row_start[n_rows];
+    int          row       = 0;
+    for (int t = 0; t < n_threads; ++t)
+      {
+        const int begin = row;
+        while (row < n_rows && (t == n_threads - 1 ||
+                                arrays.row_start[row] < n_entries * (t + 1) / n_threads))
+          ++row;
+        row_partition.ranges.push_back(RowRange{begin, row});
+      }
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::make_row_range_cells(const SystemArrays &arrays)
+  {
+    auto &cells = row_partition.cells;
+    if (!cells.empty())
+      return;
+    find_linear_cell_entry_positions(arrays);
+    cells.resize(row_partition.ranges.size());
+    for (unsigned int c = 0; c < linear_cells.size(); ++c)
+      for (unsigned int t = 0; t < row_partition.ranges.size(); ++t)
+        {
+          const RowRange &rows = row_partition.ranges[t];
+          const auto     &dofs = linear_cells[c].dofs;
+          const auto      n_in = std::count_if(dofs.begin(), dofs.end(), [&rows](const auto i) {
+            return rows.contains(i);
+          });
+          if (n_in > 0)
+            cells[t].push_back({c, n_in == int(dofs.size())});
+        }
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::for_each_cell_block(
+    const std::function<void(unsigned int, unsigned int)> &job) const
+  {
+    const std::size_t n_cells  = linear_cells.size();
+    const std::size_t n_blocks = row_partition.ranges.size();
+    for_each_row_range([&](const RowRange &, const unsigned int t) {
+      job(n_cells * t / n_blocks, n_cells * (t + 1) / n_blocks);
+    });
+  }
+
+
+
+  // Before the threads add to the system: they use no scratch.
+  template <int dim>
+  void
+  FlowSolver<dim>::find_linear_cell_entry_positions(const SystemArrays &arrays)
+  {
+    constexpr unsigned int n_dofs = LinearCell::n * (dim + 1);
+    for (unsigned int c = 0; c < linear_cells.size(); ++c)
+      {
+        int *position = &cell_entry_positions[std::size_t(c) * n_dofs * n_dofs];
+        if (position[0] != unset_position)
+          continue;
+        const LinearCell &cell = linear_cells[c];
+        std::copy(cell.dofs.begin(), cell.dofs.end(), scratch.dof_indices.begin());
+        std::array<bool, n_dofs> constrained;
+        for (unsigned int k = 0; k < n_dofs; ++k)
+          constrained[k] = constraints.is_constrained(cell.dofs[k]);
+        find_cell_entry_positions(cell.has_constrained_dof ? constrained.data() : nullptr,
+                                  arrays,
+                                  position);
+      }
+  }
+
+
+
+  template <int dim>
+  void
+  FlowSolver<dim>::for_each_row_range(
+    const std::function<void(const RowRange &, unsigned int)> &job) const
+  {
+    const auto &ranges = row_partition.ranges;
+    if (ranges.size() == 1)
+      job(ranges[0], 0);
+    else
+      worker_pool().run(ranges.size(), [&](const unsigned int t) { job(ranges[t], t); });
   }
 
 
 
   // No cell matrix: the entries go straight into the CSR values (the
   // entries that stay zero, between velocity components, are not added).
+  // Wall cells are condensed from the cell matrix that
+  // assemble_linear_cell(cell_index, false) would give.
   template <int dim>
   void
   FlowSolver<dim>::add_linear_cell_without_viscous_block(const unsigned int  cell_index,
-                                                         const SystemArrays &arrays)
+                                                         const SystemArrays &arrays,
+                                                         const RowRange     &rows,
+                                                         const bool          inside) const
   {
     constexpr unsigned int     n         = LinearCell::n;
     constexpr unsigned int     n_dofs    = n * (dim + 1);
     const LinearCell          &cell      = linear_cells[cell_index];
     const LinearCellViscosity &viscosity = linear_cell_viscosities[cell_index];
-    const double               tau       = step_stabilisation_parameter(cell_index,
-                                                    cell.longest_edge,
-                                                    viscosity.integral / viscosity.measure);
-    int *position = &cell_entry_positions[std::size_t(cell_index) * n_dofs * n_dofs];
-    if (position[0] == unset_position)
+    // Lagged: reassembles_viscous_part_only() needs it.
+    const double tau         = lagged_stabilisation[cell_index];
+    const double pspg_weight = tau * viscosity.measure;
+    if (cell.has_constrained_dof)
       {
-        std::copy(cell.dofs.begin(), cell.dofs.end(), scratch.dof_indices.begin());
-        find_cell_entry_positions(nullptr, arrays, position);
+        std::array<double, n_dofs * n_dofs> matrix{};
+        std::array<double, n_dofs>          rhs{};
+        for_each_linear_element_entry(
+          cell,
+          tau,
+          pspg_weight,
+          [&matrix](const unsigned int i, const unsigned int j, const double entry) {
+            matrix[i * n_dofs + j] += entry;
+          },
+          [&rhs](const unsigned int i, const double entry) { rhs[i] += entry; });
+        add_condensed_cell(
+          cell_index, cell.dofs.data(), n_dofs, matrix.data(), rhs.data(), arrays, rows);
+        return;
       }
 
-    double *value = arrays.value;
-    double *rhs   = arrays.rhs;
+    const int *position = &cell_entry_positions[std::size_t(cell_index) * n_dofs * n_dofs];
+    double    *value    = arrays.value;
+    double    *rhs      = arrays.rhs;
+    const auto in_rows  = [&cell, &rows, inside](const unsigned int i) {
+      return inside || rows.contains(cell.dofs[i]);
+    };
     for_each_linear_element_entry(
       cell,
       tau,
-      tau * viscosity.measure,
-      [position, value](const unsigned int i, const unsigned int j, const double entry) {
-        value[position[i * n_dofs + j]] += entry;
+      pspg_weight,
+      [position, value, &in_rows](const unsigned int i, const unsigned int j, const double entry) {
+        if (in_rows(i))
+          value[position[i * n_dofs + j]] += entry;
       },
-      [&cell, rhs](const unsigned int i, const double entry) { rhs[cell.dofs[i]] += entry; });
+      [&cell, rhs, &in_rows](const unsigned int i, const double entry) {
+        if (in_rows(i))
+          rhs[cell.dofs[i]] += entry;
+      });
   }
 
 
@@ -1529,34 +1730,56 @@ namespace PFEM
   void
   FlowSolver<dim>::add_linear_viscous_block(const unsigned int  cell_index,
                                             const double        viscosity_integral,
-                                            const SystemArrays &arrays)
+                                            const SystemArrays &arrays,
+                                            const RowRange     &rows,
+                                            const bool          inside) const
   {
-    constexpr unsigned int n    = LinearCell::n;
-    const LinearCell      &data = linear_cells[cell_index];
+    constexpr unsigned int n      = LinearCell::n;
+    constexpr unsigned int n_dofs = n * (dim + 1);
+    const LinearCell      &data   = linear_cells[cell_index];
+    const auto            &u      = scratch.velocity_dof;
     if (data.has_constrained_dof)
       {
-        // Wall cells: condensed like the other terms.
-        std::copy(data.dofs.begin(), data.dofs.end(), scratch.dof_indices.begin());
-        scratch.matrix = 0.;
-        scratch.rhs    = 0.;
-        for (unsigned int a = 0; a < n; ++a)
-          scratch.velocity_grad[a] = data.gradient[a];
-        add_gradient_terms(viscosity_integral, 0.);
-        add_cell_to_system(cell_index, true, arrays);
+        // Wall cells: condensed like the other terms, from the cell matrix
+        // that add_gradient_terms() would give.
+        std::array<double, n_dofs * n_dofs> matrix{};
+        const std::array<double, n_dofs>    rhs{};
+        if (viscosity_integral != 0.)
+          for_each_viscous_entry<dim>(
+            n,
+            data.gradient,
+            u,
+            viscosity_integral,
+            [&matrix](const unsigned int i, const unsigned int j, const double entry) {
+              matrix[i * n_dofs + j] += entry;
+            });
+        add_condensed_cell(
+          cell_index, data.dofs.data(), n_dofs, matrix.data(), rhs.data(), arrays, rows);
         return;
       }
-    constexpr unsigned int n_dofs = n * (dim + 1);
     const int *position = &cell_entry_positions[std::size_t(cell_index) * n_dofs * n_dofs];
     double    *value    = arrays.value;
-    for_each_viscous_entry<dim>(n,
-                                data.gradient,
-                                scratch.velocity_dof,
-                                viscosity_integral,
-                                [position, value](const unsigned int i,
-                                                  const unsigned int j,
-                                                  const double       entry) {
-                                  value[position[i * n_dofs + j]] += entry;
-                                });
+    if (inside)
+      for_each_viscous_entry<dim>(
+        n,
+        data.gradient,
+        u,
+        viscosity_integral,
+        [position, value](const unsigned int i, const unsigned int j, const double entry) {
+          value[position[i * n_dofs + j]] += entry;
+        });
+    else
+      for_each_viscous_entry<dim>(
+        n,
+        data.gradient,
+        u,
+        viscosity_integral,
+        [position, value, &data, &rows](const unsigned int i,
+                                        const unsigned int j,
+                                        const double       entry) {
+          if (rows.contains(data.dofs[i]))
+            value[position[i * n_dofs + j]] += entry;
+        });
   }
 
 
@@ -1638,18 +1861,20 @@ namespace PFEM
   void
   FlowSolver<dim>::assemble_system()
   {
-    // A later iteration by parts overwrites the values with the stored ones.
-    if (first_iteration || !reassembles_viscous_part_only())
+    // Assembly by parts sets every value itself.
+    if (!reassembles_viscous_part_only())
       {
         system_matrix = 0.;
         system_rhs    = 0.;
       }
 
     const SystemArrays arrays = system_arrays();
+    make_row_ranges(arrays);
     if (velocity_degree(parameters.discretisation) == 1)
       {
         if (first_iteration)
           compute_linear_cells();
+        make_row_range_cells(arrays);
         compute_linear_cell_viscosities();
         if (reassembles_viscous_part_only())
           assemble_linear_system_by_parts(arrays);
@@ -1751,12 +1976,42 @@ namespace PFEM
         return;
       }
 
-    // A cell with a wall DoF, condensed as AffineConstraints::
-    // distribute_local_to_global() does for Dirichlet lines (and gives the
-    // same values): unconstrained rows lose the constrained columns, whose
-    // known values g_j move to the right-hand side; a constrained row keeps
-    // only |A_ii| (the mean |A_kk| of the cell if that is zero) on its
-    // diagonal and nothing on the right-hand side.
+    if (position[0] == unset_position)
+      {
+        std::array<bool, max_dofs_per_cell> constrained;
+        for (int k = 0; k < n; ++k)
+          constrained[k] = constraints.is_constrained(dofs[k]);
+        find_cell_entry_positions(constrained.data(), arrays, position);
+      }
+    add_condensed_cell(cell_index,
+                       dofs.data(),
+                       n,
+                       &scratch.matrix(0, 0),
+                       scratch.rhs.begin(),
+                       arrays,
+                       RowRange{0, int(dof_handler.n_dofs())});
+  }
+
+
+
+  // A cell with a wall DoF, condensed as AffineConstraints::
+  // distribute_local_to_global() does for Dirichlet lines (and gives the
+  // same values): unconstrained rows lose the constrained columns, whose
+  // known values g_j move to the right-hand side; a constrained row keeps
+  // only |A_ii| (the mean |A_kk| of the cell if that is zero) on its
+  // diagonal and nothing on the right-hand side.
+  template <int dim>
+  void
+  FlowSolver<dim>::add_condensed_cell(const unsigned int             cell_index,
+                                      const types::global_dof_index *dofs,
+                                      const int                      n,
+                                      const double                  *matrix,
+                                      const double                  *cell_rhs,
+                                      const SystemArrays            &arrays,
+                                      const RowRange                &rows) const
+  {
+    const int *position = &cell_entry_positions[std::size_t(cell_index) * n * n];
+    Assert(position[0] != unset_position, ExcInternalError());
     std::array<bool, max_dofs_per_cell>   constrained{};
     std::array<double, max_dofs_per_cell> known_value; // nonzero g_j only
     std::array<int, max_dofs_per_cell>    inhomogeneous;
@@ -1770,25 +2025,25 @@ namespace PFEM
             inhomogeneous[n_inhomogeneous++] = k;
             known_value[k]                   = constraints.get_inhomogeneity(dofs[k]);
           }
-        mean_diagonal += std::abs(scratch.matrix(k, k));
+        mean_diagonal += std::abs(matrix[k * n + k]);
       }
     mean_diagonal /= n;
-    if (position[0] == unset_position)
-      find_cell_entry_positions(constrained.data(), arrays, position);
     for (int i = 0; i < n; ++i)
       {
+        if (!rows.contains(dofs[i]))
+          continue;
         if (constrained[i])
           {
-            const double d = std::abs(scratch.matrix(i, i));
+            const double d = std::abs(matrix[i * n + i]);
             arrays.value[position[i * n + i]] += (d != 0. ? d : mean_diagonal);
             continue;
           }
         for (int j = 0; j < n; ++j)
           if (position[i * n + j] != absent_position)
-            arrays.value[position[i * n + j]] += scratch.matrix(i, j);
-        double rhs = scratch.rhs(i);
+            arrays.value[position[i * n + j]] += matrix[i * n + j];
+        double rhs = cell_rhs[i];
         for (int k = 0; k < n_inhomogeneous; ++k)
-          rhs -= scratch.matrix(i, inhomogeneous[k]) * known_value[inhomogeneous[k]];
+          rhs -= matrix[i * n + inhomogeneous[k]] * known_value[inhomogeneous[k]];
         if (rhs != 0.)
           arrays.rhs[dofs[i]] += rhs;
       }
@@ -1884,6 +2139,7 @@ namespace PFEM
     const SystemArrays arrays  = system_arrays(); // local index = DoF index
     Epetra_Vector     &scaling = *dof_scaling.trilinos_vector()(0);
     const int          n       = is_velocity_dof.size();
+    make_row_ranges(arrays);
     if (recompute_scaling)
       {
         if (diagonal_positions.empty())
@@ -1899,48 +2155,56 @@ namespace PFEM
         // rows) for the Schur complement's B diag(A)^-1 B^T.
         std::vector<double> &diagonal          = equilibration_diagonal;
         std::vector<double> &velocity_diagonal = equilibration_velocity_diagonal;
-        diagonal.assign(n, 0.);
-        velocity_diagonal.assign(n, 0.);
-        for (int row = 0; row < n; ++row)
-          if (diagonal_positions[row] != absent_position)
+        diagonal.resize(n);
+        velocity_diagonal.resize(n);
+        for_each_row_range([&](const RowRange &rows, unsigned int) {
+          for (int row = rows.begin; row < rows.end; ++row)
             {
-              diagonal[row] = std::abs(arrays.value[diagonal_positions[row]]);
-              if (is_velocity_dof[row])
-                velocity_diagonal[row] = diagonal[row];
+              const int position     = diagonal_positions[row];
+              diagonal[row]          = position != absent_position ?
+                                         std::abs(arrays.value[position]) :
+                                         0.;
+              velocity_diagonal[row] = is_velocity_dof[row] ? diagonal[row] : 0.;
             }
-
-        for (int row = 0; row < n; ++row)
-          {
-            double weight = diagonal[row];
-            if (!is_velocity_dof[row])
-              for (int k = arrays.row_start[row]; k < arrays.row_start[row + 1]; ++k)
-                {
-                  const double d = velocity_diagonal[arrays.column[k]];
-                  if (d != 0.)
-                    weight += arrays.value[k] * arrays.value[k] / d;
-                }
-            scaling[row] = weight > 0. ? 1. / std::sqrt(weight) : 1.;
-          }
+        });
+        for_each_row_range([&](const RowRange &rows, unsigned int) {
+          for (int row = rows.begin; row < rows.end; ++row)
+            {
+              double weight = diagonal[row];
+              if (!is_velocity_dof[row])
+                for (int k = arrays.row_start[row]; k < arrays.row_start[row + 1]; ++k)
+                  {
+                    const double d = velocity_diagonal[arrays.column[k]];
+                    if (d != 0.)
+                      weight += arrays.value[k] * arrays.value[k] / d;
+                  }
+              scaling[row] = weight > 0. ? 1. / std::sqrt(weight) : 1.;
+            }
+        });
       }
 
     // A NaN or infinite entry stays so after the scaling (its row's or
     // column's scaling becomes NaN, 1 or 0, and inf times 0 is NaN), and a
     // finite system has a positive, finite scaling: this pass also checks
     // that the assembled system is finite.
-    bool          finite = true;
-    const double *scale  = &scaling[0];
-    for (int row = 0; row < n; ++row)
-      {
-        const double row_scale = scale[row];
-        for (int k = arrays.row_start[row]; k < arrays.row_start[row + 1]; ++k)
-          {
-            arrays.value[k] = arrays.value[k] * row_scale * scale[arrays.column[k]];
-            finite &= std::isfinite(arrays.value[k]);
-          }
-        arrays.rhs[row] *= row_scale;
-        finite &= std::isfinite(arrays.rhs[row]);
-      }
-    return finite;
+    std::vector<char> finite(row_partition.ranges.size(), true);
+    const double     *scale = &scaling[0];
+    for_each_row_range([&](const RowRange &rows, const unsigned int t) {
+      bool rows_finite = true;
+      for (int row = rows.begin; row < rows.end; ++row)
+        {
+          const double row_scale = scale[row];
+          for (int k = arrays.row_start[row]; k < arrays.row_start[row + 1]; ++k)
+            {
+              arrays.value[k] = arrays.value[k] * row_scale * scale[arrays.column[k]];
+              rows_finite &= std::isfinite(arrays.value[k]);
+            }
+          arrays.rhs[row] *= row_scale;
+          rows_finite &= std::isfinite(arrays.rhs[row]);
+        }
+      finite[t] = rows_finite;
+    });
+    return std::all_of(finite.begin(), finite.end(), [](const char f) { return f; });
   }
 
 

@@ -562,6 +562,7 @@ namespace PFEM
     problem.volumetric_strain_rate = volume_correction_rate();
     problem.volume_correction_by_strain_rate =
       parameters.remeshing.volume_correction_by_strain_rate;
+    problem.cells_follow_space = parameters.remeshing.cell_order == CellOrder::particles;
     problem.make_constraints = [this](const DoFHandler<dim>    &dof_handler,
                                       AffineConstraints<double> &constraints) {
       constrain_wall_velocities(dof_handler, constraints);

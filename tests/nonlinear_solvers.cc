@@ -12,7 +12,8 @@
 // exact one, and Anderson in fewer iterations. The other symmetric solver
 // paths (Eigen_LDLT, and the reuse of a factor as a BiCGSTAB
 // preconditioner) must reach the same solution, and so must the assembly of
-// every term in every iteration instead of the viscous block alone. A
+// every term in every iteration instead of the viscous block alone, and
+// the assembly on several threads (to the bit). A
 // velocity scale far below the flow's (RMS 0.05) leaves the iteration
 // unchanged; one far above it stops it earlier. The Newton term and the
 // stopping test on the estimated error: see the end of main().
@@ -84,7 +85,8 @@ namespace
                 const double              min_strain_rate         = 1e-3,
                 const LinearSolverKind    linear_solver           = LinearSolverKind::direct,
                 const double              tolerance               = 1e-8,
-                const bool                error_estimate          = false)
+                const bool                error_estimate          = false,
+                const bool                cells_follow_space      = false)
   {
     Triangulation<dim> triangulation;
     GridGenerator::subdivided_hyper_rectangle_with_simplices(
@@ -115,6 +117,7 @@ namespace
     problem.density          = 1.;
     problem.time_step        = 0.;
     problem.body_force       = &body_force;
+    problem.cells_follow_space = cells_follow_space;
     problem.make_constraints = [&](const DoFHandler<dim>     &dof_handler,
                                    AffineConstraints<double> &constraints) {
       VectorTools::interpolate_boundary_values(solver.get_mapping(),
@@ -209,6 +212,19 @@ main(int argc, char **argv)
           << PFEMTests::check(full_assembly.report.nonlinear_iterations ==
                                 anderson.report.nonlinear_iterations &&
                               relative_change(full_assembly) < 1e-10)
+          << std::endl;
+
+  // With the cells in an order that follows the space, the assembly runs on
+  // the pool's threads (on a machine with several cores), each adding the
+  // cells of its rows to those rows in the serial order: the same bits.
+  const Result threaded = solve_channel(
+    true, supernodal, false, true, 0., 0., 1e-3, LinearSolverKind::direct, 1e-8, false, true);
+  Vector<double> threaded_difference = threaded.solution;
+  threaded_difference -= anderson.solution;
+  deallog << "Assembly on the threads: same iterations, the same solution to the bit: "
+          << PFEMTests::check(threaded.report.nonlinear_iterations ==
+                                anderson.report.nonlinear_iterations &&
+                              threaded_difference.linfty_norm() == 0.)
           << std::endl;
 
   // The floor of the velocity norm in the stopping test.

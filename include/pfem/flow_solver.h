@@ -58,6 +58,13 @@ namespace PFEM
     /// Body force per unit volume, dim components (e.g. rho g).
     const Function<dim> *body_force = nullptr;
 
+    /// The mesh's cells, and so its DoFs, follow the space (Remeshing/Cell
+    /// order = particles). Only then does the P1-P1 assembly run on the
+    /// threads of worker_pool(): each thread's rows are then a region of
+    /// the mesh, as are the factorisation's subtrees; in CGAL's order the
+    /// threads made both slower (doc/benchmark_notes.md).
+    bool cells_follow_space = false;
+
     /// Builds the velocity Dirichlet constraints (called after DoF set-up).
     std::function<void(const DoFHandler<dim> &, AffineConstraints<double> &)>
       make_constraints;
@@ -406,6 +413,22 @@ namespace PFEM
     void
     compute_linear_cells();
 
+    /// compute_linear_cells() for cells [begin, end). With a constant body
+    /// force it uses no scratch: threads may run it side by side.
+    void
+    compute_linear_cells(const unsigned int begin, const unsigned int end);
+
+    /// Quadrature points of a P1-P1 cell (3 in 2d, 4 in 3d).
+    static constexpr unsigned int max_quadrature_points = 8;
+
+    /// A P1-P1 cell's explicit terms at its quadrature points.
+    struct LinearCellForces
+    {
+      std::array<Tensor<1, dim>, max_quadrature_points> explicit_force;
+      std::array<Tensor<1, dim>, max_quadrature_points> pspg_force; ///< of the PSPG residual
+      std::array<double, max_quadrature_points>         previous_pressure;
+    };
+
     /// The affine geometry of P1 cell `cell`: data.gradient,
     /// data.longest_edge, JxW[q] and, with a body force,
     /// scratch.quadrature_points.
@@ -416,7 +439,7 @@ namespace PFEM
 
     /// evaluate_explicit_terms() for a P1-P1 cell and a constant body force.
     void
-    evaluate_linear_explicit_terms(const LinearCell &data);
+    evaluate_linear_explicit_terms(const LinearCell &data, LinearCellForces &forces) const;
 
     /// The DoFs and vertices of every P1-P1 cell in linear_cells; they stay
     /// valid until the next setup().
@@ -442,9 +465,14 @@ namespace PFEM
       double         strain_rate = 0.;
     };
 
-    /// linear_cell_viscosities at the iterate.
+    /// linear_cell_viscosities at the iterate (cells split between the
+    /// threads of row_partition).
     void
     compute_linear_cell_viscosities();
+
+    /// linear_cell_viscosities[c] for c in [begin, end).
+    void
+    compute_linear_cell_viscosities(const unsigned int begin, const unsigned int end);
 
     /// The constant velocity gradient of P1-P1 cell cell_index in `values`.
     Tensor<2, dim>
@@ -517,6 +545,64 @@ namespace PFEM
     std::vector<double> equilibration_diagonal;
     std::vector<double> equilibration_velocity_diagonal;
 
+    /// Rows [begin, end) of the system.
+    struct RowRange
+    {
+      int begin;
+      int end;
+
+      bool
+      contains(const types::global_dof_index row) const
+      {
+        return int(row) >= begin && int(row) < end;
+      }
+    };
+
+    /// The rows split into one range per thread of worker_pool() (a single
+    /// range on one thread or a small system), with about as many matrix
+    /// entries each, and for each range the P1-P1 cells with a DoF in it,
+    /// in ascending order. A thread that adds the cells of its range, in
+    /// that order, to its own rows gives every entry the sums of the serial
+    /// loop: the same bits for any number of threads. Found once per mesh.
+    /// With the cells in the particles' order (Remeshing/Cell order), few
+    /// cells straddle two ranges and the threads write to separate memory.
+    struct RowPartition
+    {
+      struct Cell
+      {
+        unsigned int index;
+        bool         inside; ///< every DoF of the cell in the range
+      };
+      std::vector<RowRange>          ranges;
+      std::vector<std::vector<Cell>> cells; ///< P1-P1 only
+    } row_partition;
+
+    /// row_partition.ranges, if not found yet on this mesh.
+    void
+    make_row_ranges(const SystemArrays &arrays);
+
+    /// row_partition.cells, if not found yet on this mesh (P1-P1), and
+    /// every cell's entry positions.
+    void
+    make_row_range_cells(const SystemArrays &arrays);
+
+    /// cell_entry_positions of every P1-P1 cell not found yet.
+    void
+    find_linear_cell_entry_positions(const SystemArrays &arrays);
+
+    /// job(range, t) for every range t of row_partition: on the pool if
+    /// there are several.
+    void
+    for_each_row_range(const std::function<void(const RowRange &, unsigned int)> &job) const;
+
+    /// job(begin, end) for as many consecutive P1-P1 cell blocks as there
+    /// are row ranges, on the pool if there are several.
+    void
+    for_each_cell_block(const std::function<void(unsigned int, unsigned int)> &job) const;
+
+    /// Below this many rows per thread the assembly stays on one thread.
+    static constexpr int min_rows_per_thread = 500;
+
     /// Add the cell matrix and right-hand side (local DoFs in
     /// scratch.dof_indices) to the system.
     void
@@ -534,16 +620,42 @@ namespace PFEM
     /// assemble_linear_cell(cell_index, false) and add_cell_to_system() in
     /// one pass, for a cell without constrained DoFs: the same values,
     /// added straight into the CSR arrays.
+    /// To the rows in `rows` (all of them if `inside`); tau_K lagged. Uses no
+    /// scratch.
     void
     add_linear_cell_without_viscous_block(const unsigned int  cell_index,
-                                          const SystemArrays &arrays);
+                                          const SystemArrays &arrays,
+                                          const RowRange     &rows,
+                                          const bool          inside) const;
+
+    /// assemble_linear_system_by_parts() with the Newton term, on one
+    /// thread.
+    void
+    assemble_linear_system_by_parts_with_newton_term(const SystemArrays &arrays);
 
 
-    /// Add 2 mu_K times the viscous block of P1-P1 cell cell_index.
+    /// Add 2 mu_K times the viscous block of P1-P1 cell cell_index to the
+    /// rows in `rows` (all of them if `inside`, the cell's DoFs being in
+    /// `rows`). Uses no scratch: threads may run it side by side.
     void
     add_linear_viscous_block(const unsigned int  cell_index,
                              const double        viscosity_integral,
-                             const SystemArrays &arrays);
+                             const SystemArrays &arrays,
+                             const RowRange     &rows,
+                             const bool          inside) const;
+
+    /// The condensation of add_cell_to_system() for a cell with constrained
+    /// DoFs: the cell matrix (row by row) and right-hand side of DoFs
+    /// `dofs` into the rows in `rows`. The cell's entry positions must be
+    /// known.
+    void
+    add_condensed_cell(const unsigned int             cell_index,
+                       const types::global_dof_index *dofs,
+                       const int                      n,
+                       const double                  *matrix,
+                       const double                  *cell_rhs,
+                       const SystemArrays            &arrays,
+                       const RowRange                &rows) const;
 
     /// Flow solver/Newton fraction kappa > 0: add kappa times the Newton
     /// term of P1-P1 cell cell_index to the matrix, and the same term times
@@ -573,8 +685,6 @@ namespace PFEM
     static constexpr int absent_position = -2;
     /// Local scratch size of add_cell_to_system() (Taylor-Hood in 3D: 34).
     static constexpr unsigned int max_dofs_per_cell = 40;
-    /// Quadrature points of a P1-P1 cell (3 in 2d, 4 in 3d).
-    static constexpr unsigned int max_quadrature_points = 8;
 
     /// True if every constrained DoF has a value only (no entries).
     bool
