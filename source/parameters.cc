@@ -462,7 +462,9 @@ namespace PFEM
                         "lines: 7% off a step at 45 000 particles on one "
                         "thread, nothing measurable at 4 000 "
                         "(doc/benchmark_notes.md). The results differ by the "
-                        "solvers' round-off.");
+                        "solvers' round-off. With particles, the P1-P1 "
+                        "assembly also runs on the DEAL_II_NUM_THREADS "
+                        "threads, with the same results to the bit.");
       prm.leave_subsection();
     }
 
