@@ -14,8 +14,10 @@
 namespace PFEM
 {
   /**
-   * A fixed team of threads for the supernodal factorisation, which runs
-   * once or more per Picard iteration. Starting a thread or waking a
+   * A fixed team of threads for the supernodal factorisation and its
+   * solves, which run once or more per Picard iteration, and for the P1-P1
+   * assembly when the cells follow the space (FlowProblem::
+   * cells_follow_space). Starting a thread or waking a
    * sleeping one costs 40-70 us on the 2-core VMs, about 6% of a small
    * column's linear solve (1.1 ms): so a helper that has finished a job
    * keeps polling for the next one for `spin_time`, yielding its core to
@@ -79,10 +81,10 @@ namespace PFEM
   worker_pool();
 
   /// DEAL_II_NUM_THREADS where that is a positive number (at most the
-  /// number of cores), else all cores. Only the factorisation uses them:
-  /// the rest of the program runs on one thread (MPI_InitFinalize in
-  /// main()), because with deal.II's own threads on, the column tests'
-  /// results changed in their 10th digit.
+  /// number of cores), else all cores. Only the pool's jobs use them, each
+  /// summing in the one-thread order: the rest of the program runs on one
+  /// thread (MPI_InitFinalize in main()), because with deal.II's own
+  /// threads on, the column tests' results changed in their 10th digit.
   unsigned int
   worker_threads();
 } // namespace PFEM
