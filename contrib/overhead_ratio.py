@@ -2,12 +2,13 @@
 """Issue 4's overhead ratio on whole column collapses; writes doc/overhead_ratio.md.
 
 Runs each scene to its end with its own settings and Output/Timing on (one
-thread per run, --jobs runs at a time, through contrib/validate_columns.py)
+thread per run unless --threads, --jobs runs at a time, through
+contrib/validate_columns.py)
 and tabulates the time of each phase, the total and the overhead ratio:
 the total over the time of the linear solves (target: at most 1.5).
 Usage: contrib/overhead_ratio.py SCENE.prm... [--jobs N] [--build DIR]
            [--out DIR] [--preset FILE.prm]... [--set Section/Entry=value]...
-           [--table FILE] [--collect-only]
+           [--table FILE] [--collect-only] [--threads N]
 """
 import argparse
 import os
@@ -33,19 +34,24 @@ def main():
                         help="parameter file read after each scene (before --set)")
     parser.add_argument("--table", default=os.path.join(ROOT, "doc", "overhead_ratio.md"))
     parser.add_argument("--collect-only", action="store_true")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="DEAL_II_NUM_THREADS of each run")
     args = parser.parse_args()
+    if args.threads < 1:
+        sys.exit("--threads %d: must be at least 1" % args.threads)
     overrides = ["Output/Timing=true", "Output/VTU interval=0"] + args.overrides
     presets = [os.path.abspath(p) for p in args.presets]
     rows = validate_columns.run_all(args.scenes, LABEL, overrides, args.jobs, args.build,
                                     args.out, rerun=False, collect_only=args.collect_only,
-                                    presets=presets)
+                                    presets=presets, threads=args.threads)
     settings = ["`%s`" % os.path.relpath(p, ROOT) for p in presets] + [
         "`%s`" % o for o in args.overrides]
 
     lines = ["# Overhead ratio of whole column collapses", "",
-             "Each scene to its end with its own settings%s, Output/Timing on, one thread per "
+             "Each scene to its end with its own settings%s, Output/Timing on, %s per "
              "run, %d runs at a time. Written by `contrib/overhead_ratio.py %s`. Machine: %s."
-             % ("" if not settings else " and " + ", ".join(settings), args.jobs,
+             % ("" if not settings else " and " + ", ".join(settings),
+                "one thread" if args.threads == 1 else "%d threads" % args.threads, args.jobs,
                 " ".join(sys.argv[1:]), machine()), "",
              "Phases in seconds. Overhead ratio: the total over the linear solves (issue 4's "
              "target: at most %g)." % TARGET, "",

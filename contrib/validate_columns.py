@@ -116,7 +116,8 @@ def estimated_cost(prm_file, overrides):
     return width * height * height ** 0.5 / spacing ** 2 if width and height else 0.
 
 
-def run_scene(binary, prm_file, directory, overrides, rerun, collect_only=False, presets=()):
+def run_scene(binary, prm_file, directory, overrides, rerun, collect_only=False, presets=(),
+              threads=1):
     """Run one scene (followed by the preset files) unless its summary exists;
     return (outcome, summary dict)."""
     summary_file = os.path.join(directory, "summary.csv")
@@ -130,7 +131,7 @@ def run_scene(binary, prm_file, directory, overrides, rerun, collect_only=False,
             command += ["--set", o]
         with open(os.path.join(directory, "run.log"), "w") as log:
             status = subprocess.call(command, stdout=log, stderr=subprocess.STDOUT,
-                                     env=dict(os.environ, DEAL_II_NUM_THREADS="1"))
+                                     env=dict(os.environ, DEAL_II_NUM_THREADS=str(threads)))
         if status != 0 and not os.path.exists(summary_file):
             last = open(os.path.join(directory, "run.log")).read().strip().splitlines()
             return "failed (exit %d): %s" % (status, last[-1] if last else ""), {}
@@ -159,9 +160,10 @@ def table_row(prm_file, label, overrides, outcome, summary):
     return row
 
 
-def run_many(tasks, jobs, build, out, rerun=False, collect_only=False):
+def run_many(tasks, jobs, build, out, rerun=False, collect_only=False, threads=1):
     """Run (prm_file, label, overrides, presets) tasks in parallel, each into
-    <out>/<label>/<scene>/; return their table rows in the order of tasks."""
+    <out>/<label>/<scene>/ on `threads` threads; return their table rows in
+    the order of tasks."""
     binary = os.path.join(build, "step-pfem")
     rows = [None] * len(tasks)
     with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
@@ -174,7 +176,7 @@ def run_many(tasks, jobs, build, out, rerun=False, collect_only=False):
             name = os.path.splitext(os.path.basename(prm_file))[0]
             directory = os.path.abspath(os.path.join(out, label, name))
             futures[pool.submit(run_scene, binary, prm_file, directory, overrides, rerun,
-                                collect_only, presets)] = i
+                                collect_only, presets, threads)] = i
         for future in concurrent.futures.as_completed(futures):
             i = futures[future]
             prm_file, label, overrides, _ = tasks[i]
@@ -188,10 +190,10 @@ def run_many(tasks, jobs, build, out, rerun=False, collect_only=False):
 
 
 def run_all(scenes, label, overrides, jobs, build, out, rerun, collect_only=False,
-            presets=()):
+            presets=(), threads=1):
     """run_many() for scenes that share one label, overrides and presets."""
     return run_many([(s, label, overrides, presets) for s in scenes], jobs, build, out,
-                    rerun, collect_only)
+                    rerun, collect_only, threads)
 
 
 def all_ran(rows):
