@@ -563,9 +563,9 @@ namespace PFEM
     /// entries each, and for each range the P1-P1 cells with a DoF in it,
     /// in ascending order. A thread that adds the cells of its range, in
     /// that order, to its own rows gives every entry the sums of the serial
-    /// loop: the same bits for any number of threads. Found once per mesh.
-    /// With the cells in the particles' order (Remeshing/Cell order), few
-    /// cells straddle two ranges and the threads write to separate memory.
+    /// loop: the same bits for any number of threads. Found once per mesh;
+    /// several ranges only if FlowProblem::cells_follow_space, so that each
+    /// range is a region of the mesh.
     struct RowPartition
     {
       struct Cell
@@ -618,10 +618,9 @@ namespace PFEM
     assemble_linear_system_by_parts(const SystemArrays &arrays);
 
     /// assemble_linear_cell(cell_index, false) and add_cell_to_system() in
-    /// one pass, for a cell without constrained DoFs: the same values,
-    /// added straight into the CSR arrays.
-    /// To the rows in `rows` (all of them if `inside`); tau_K lagged. Uses no
-    /// scratch.
+    /// one pass: the same values, added straight into the CSR arrays of the
+    /// rows in `rows` (all of the cell's if `inside`), with the lagged
+    /// tau_K. Uses no scratch: threads may run it side by side.
     void
     add_linear_cell_without_viscous_block(const unsigned int  cell_index,
                                           const SystemArrays &arrays,
