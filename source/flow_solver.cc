@@ -1499,18 +1499,15 @@ namespace PFEM
   void
   FlowSolver<dim>::assemble_linear_system_by_parts(const SystemArrays &arrays)
   {
-    if (uses_newton_term())
-      {
-        assemble_linear_system_by_parts_with_newton_term(arrays);
-        return;
-      }
     const std::size_t n_dofs = dof_handler.n_dofs();
     if (first_iteration)
       {
         fixed_matrix_values.resize(arrays.row_start[n_dofs]);
         fixed_rhs_values.resize(n_dofs);
       }
-    // Each thread: the rows of its range, from its cells in ascending order.
+    // Each thread: the rows of its range, from its cells in ascending order
+    // (one range with the Newton term, which goes through the scratch).
+    const bool newton_term = uses_newton_term();
     for_each_row_range([&](const RowRange &rows, const unsigned int t) {
       const int first = arrays.row_start[rows.begin], last = arrays.row_start[rows.end];
       double   *fixed_value = fixed_matrix_values.data(), *fixed_rhs = fixed_rhs_values.data();
@@ -1530,40 +1527,13 @@ namespace PFEM
           std::copy(fixed_rhs + rows.begin, fixed_rhs + rows.end, arrays.rhs + rows.begin);
         }
       for (const auto &cell : row_partition.cells[t])
-        add_linear_viscous_block(
-          cell.index, linear_cell_viscosities[cell.index].integral, arrays, rows, cell.inside);
+        {
+          const LinearCellViscosity &viscosity = linear_cell_viscosities[cell.index];
+          add_linear_viscous_block(cell.index, viscosity.integral, arrays, rows, cell.inside);
+          if (newton_term)
+            add_linear_tangent_block(cell.index, viscosity, arrays);
+        }
     });
-  }
-
-
-
-  // The Newton term goes through the scratch: one thread.
-  template <int dim>
-  void
-  FlowSolver<dim>::assemble_linear_system_by_parts_with_newton_term(const SystemArrays &arrays)
-  {
-    const unsigned int n_cells = linear_cells.size();
-    const std::size_t  n_dofs  = dof_handler.n_dofs();
-    const RowRange     all_rows{0, int(n_dofs)};
-    if (first_iteration)
-      {
-        std::fill(arrays.value, arrays.value + arrays.row_start[n_dofs], 0.);
-        std::fill(arrays.rhs, arrays.rhs + n_dofs, 0.);
-        for (unsigned int c = 0; c < n_cells; ++c)
-          add_linear_cell_without_viscous_block(c, arrays, all_rows, true);
-        fixed_matrix_values.assign(arrays.value, arrays.value + arrays.row_start[n_dofs]);
-        fixed_rhs_values.assign(arrays.rhs, arrays.rhs + n_dofs);
-      }
-    else
-      {
-        std::copy(fixed_matrix_values.begin(), fixed_matrix_values.end(), arrays.value);
-        std::copy(fixed_rhs_values.begin(), fixed_rhs_values.end(), arrays.rhs);
-      }
-    for (unsigned int c = 0; c < n_cells; ++c)
-      {
-        add_linear_viscous_block(c, linear_cell_viscosities[c].integral, arrays, all_rows, true);
-        add_linear_tangent_block(c, linear_cell_viscosities[c], arrays);
-      }
   }
 
 
@@ -1576,7 +1546,7 @@ namespace PFEM
       return;
     const int    n_rows    = dof_handler.n_dofs();
     const int    n_threads =
-      problem.cells_follow_space ?
+      problem.cells_follow_space && !uses_newton_term() ?
         std::max(1, std::min<int>(worker_threads(), n_rows / min_rows_per_thread)) :
         1;
     const double n_entries = arrays.row_start[n_rows];
@@ -1644,9 +1614,10 @@ namespace PFEM
           continue;
         const LinearCell &cell = linear_cells[c];
         std::copy(cell.dofs.begin(), cell.dofs.end(), scratch.dof_indices.begin());
-        std::array<bool, n_dofs> constrained;
-        for (unsigned int k = 0; k < n_dofs; ++k)
-          constrained[k] = constraints.is_constrained(cell.dofs[k]);
+        std::array<bool, n_dofs> constrained{};
+        if (cell.has_constrained_dof)
+          for (unsigned int k = 0; k < n_dofs; ++k)
+            constrained[k] = constraints.is_constrained(cell.dofs[k]);
         find_cell_entry_positions(cell.has_constrained_dof ? constrained.data() : nullptr,
                                   arrays,
                                   position);

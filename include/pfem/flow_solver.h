@@ -565,7 +565,8 @@ namespace PFEM
     /// that order, to its own rows gives every entry the sums of the serial
     /// loop: the same bits for any number of threads. Found once per mesh;
     /// several ranges only if FlowProblem::cells_follow_space, so that each
-    /// range is a region of the mesh.
+    /// range is a region of the mesh, and without the Newton term (whose
+    /// cell terms go through the scratch).
     struct RowPartition
     {
       struct Cell
@@ -626,11 +627,6 @@ namespace PFEM
                                           const SystemArrays &arrays,
                                           const RowRange     &rows,
                                           const bool          inside) const;
-
-    /// assemble_linear_system_by_parts() with the Newton term, on one
-    /// thread.
-    void
-    assemble_linear_system_by_parts_with_newton_term(const SystemArrays &arrays);
 
 
     /// Add 2 mu_K times the viscous block of P1-P1 cell cell_index to the
